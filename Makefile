@@ -1,0 +1,41 @@
+# Quick start: `make demo` (sets up .venv and runs the default job), `make test`.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+EXTRAS ?= dev,fast,viz
+PYTEST_ARGS ?=
+
+.PHONY: install demo test test-full lint bench clean
+
+$(PY):
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required, found " + sys.version.split()[0])'
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+
+# Reinstalls only when the packaging metadata changed; the install is editable,
+# so source edits need nothing.
+$(STAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet -e ".[$(EXTRAS)]"
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+demo: install
+	$(VENV)/bin/adathresh demo -o out/demo
+
+# pytest exits 5 when it collects nothing; that is not a failure here.
+test: install
+	@$(PY) -m pytest -q $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 5 ] && rc=0; exit $$rc
+
+test-full: install
+	@$(PY) -m pytest -q --full $(PYTEST_ARGS)
+
+lint: install
+	$(VENV)/bin/ruff check .
+
+bench: install
+	$(PY) -m benchmarks
+
+clean:
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .ruff_cache

@@ -1,0 +1,317 @@
+"""Whole KITTI directories: loading with validation, filtering, and evaluation.
+
+Distances are measured from the LiDAR origin in the LiDAR frame when a
+calibration directory is given, otherwise in the camera frame's horizontal
+plane, sqrt(x**2 + z**2) of the box centre; :func:`distance_frame` says which.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from adathresh.filter import DistanceMode, box_distance_m, keep_mask
+from adathresh.kitti.eval import evaluate_ap
+from adathresh.kitti.io import (
+    Calibration,
+    KittiObjects,
+    frame_ids,
+    objects_to_boxes,
+    read_calib,
+    read_labels,
+)
+from adathresh.metrics import DEFAULT_BINS_M, KITTI_MIN_IOU, match_dataset, rate_report
+from adathresh.thresholds import ThresholdModel
+from adathresh.types import InputError
+
+Progress = Callable[[Iterable], Iterable]
+"""Wraps an iterable to report progress (e.g. a progress bar); identity by default."""
+
+DEFAULT_CLASSES = ("Car", "Pedestrian", "Cyclist")
+
+
+def _identity(items: Iterable) -> Iterable:
+    return items
+
+
+def distance_frame(calib_dir) -> str:
+    """Human-readable description of how distances are measured."""
+    if calib_dir is None:
+        return "camera frame, horizontal: sqrt(x^2 + z^2) of the box centre"
+    return f"LiDAR frame, horizontal distance from the sensor (calibration from {calib_dir})"
+
+
+def load_frames(
+    directory,
+    with_score: bool | None,
+    ids: Sequence[str] | None = None,
+    progress: Progress = _identity,
+) -> dict[str, KittiObjects]:
+    """Read the label files of a directory (or the given frame ids of it)."""
+    directory = Path(directory)
+    ids = frame_ids(directory) if ids is None else list(ids)
+    if not ids:
+        raise InputError(f"{directory}: contains no label files (*.txt)")
+    return {fid: read_labels(directory / f"{fid}.txt", with_score) for fid in progress(ids)}
+
+
+def load_calibrations(calib_dir, ids: Sequence[str]) -> dict[str, Calibration] | None:
+    """Read ``calib_dir/<id>.txt`` for every frame (None when ``calib_dir`` is None)."""
+    if calib_dir is None:
+        return None
+    calib_dir = Path(calib_dir)
+    if not calib_dir.is_dir():
+        raise InputError(f"{calib_dir}: not a directory")
+    missing = [fid for fid in ids if not (calib_dir / f"{fid}.txt").is_file()]
+    if missing:
+        raise InputError(
+            f"{calib_dir}: no calibration for frame(s) {', '.join(missing[:5])}"
+            + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
+        )
+    return {fid: read_calib(calib_dir / f"{fid}.txt") for fid in ids}
+
+
+@dataclass(frozen=True)
+class DetectionSet:
+    """The detection files of a directory, with optional calibrations."""
+
+    ids: list[str]
+    det: dict[str, KittiObjects]
+    calibs: dict[str, Calibration] | None
+
+    def scores_and_distances(self, classes: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Scores and distances (metres) of all detections of ``classes``, each shape (n,)."""
+        scores, dists = [], []
+        for fid in self.ids:
+            obj = self.det[fid]
+            obj = obj.subset(np.isin(obj.type, list(classes)))
+            scores.append(obj.score)
+            dists.append(object_distances(obj, None if self.calibs is None else self.calibs[fid]))
+        if not sum(len(s) for s in scores):
+            raise InputError(f"no detections of class {', '.join(classes)}")
+        return np.concatenate(scores), np.concatenate(dists)
+
+
+def load_detections(det_dir, calib_dir=None, progress: Progress = _identity) -> DetectionSet:
+    """Read every detection file of ``det_dir`` (and the matching calibrations)."""
+    ids = frame_ids(det_dir)
+    frames = load_frames(det_dir, True, ids, progress)
+    return DetectionSet(ids, frames, load_calibrations(calib_dir, ids))
+
+
+def matching_ids(gt_dir, det_dir) -> list[str]:
+    """The frame ids of two label directories, which must be the same."""
+    gt_ids, det_ids = frame_ids(gt_dir), frame_ids(det_dir)
+    if not gt_ids:
+        raise InputError(f"{gt_dir}: contains no label files (*.txt)")
+    if not det_ids:
+        raise InputError(f"{det_dir}: contains no label files (*.txt)")
+    if gt_ids != det_ids:
+        only_gt = sorted(set(gt_ids) - set(det_ids))
+        only_det = sorted(set(det_ids) - set(gt_ids))
+        parts = []
+        if only_gt:
+            parts.append(f"{len(only_gt)} only in {gt_dir} (e.g. {', '.join(only_gt[:3])})")
+        if only_det:
+            parts.append(f"{len(only_det)} only in {det_dir} (e.g. {', '.join(only_det[:3])})")
+        raise InputError(
+            "frame ids differ between ground truth and detections: " + "; ".join(parts)
+        )
+    return gt_ids
+
+
+def object_distances(
+    objects: KittiObjects, calib: Calibration | None = None, mode: DistanceMode = "horizontal"
+) -> np.ndarray:
+    """Distance of each object's box centre, metres, shape (n,); NaN for DontCare."""
+    real = objects.type != "DontCare"
+    d = np.full(len(objects), np.nan)
+    d[real] = box_distance_m(objects_to_boxes(objects.subset(real), calib).centers, mode=mode)
+    return d
+
+
+def filter_objects(
+    objects: KittiObjects,
+    model: ThresholdModel,
+    calib: Calibration | None = None,
+    mode: DistanceMode = "horizontal",
+) -> KittiObjects:
+    """The detections of one frame that pass ``model`` (DontCare entries are dropped)."""
+    if objects.score is None:
+        raise InputError("detections have no score column (16 fields expected)")
+    real = objects.type != "DontCare"
+    objects = objects.subset(real)
+    d = object_distances(objects, calib, mode)
+    return objects.subset(keep_mask(model, objects.score, d, objects.type))
+
+
+def _write_tree_atomic(out_dir: Path, write: Callable[[Path], None], force: bool) -> None:
+    """Run ``write(tmp)`` into a fresh sibling directory, then move it to ``out_dir``."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not force and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise InputError(f"{out_dir}: exists and is not empty (use --force to replace it)")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.tmp-"))
+    try:
+        write(tmp)
+        if out_dir.exists():
+            old = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.old-"))
+            os.replace(out_dir, old / "x")
+            os.replace(tmp, out_dir)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def apply_directory(
+    det_dir,
+    model: ThresholdModel,
+    out_dir,
+    calib_dir=None,
+    force: bool = False,
+    mode: DistanceMode = "horizontal",
+    progress: Progress = _identity,
+) -> dict:
+    """Filter every detection file of ``det_dir`` into ``out_dir``.
+
+    Kept lines are copied byte for byte. Everything is read and checked before
+    anything is written, and the output directory appears complete or not at
+    all.
+
+    Returns
+    -------
+    dict
+        ``n_frames``, ``n_in``, ``n_kept`` and ``distance_frame``.
+    """
+    dets = load_detections(det_dir, calib_dir, progress)
+    kept = {
+        fid: filter_objects(obj, model, None if dets.calibs is None else dets.calibs[fid], mode)
+        for fid, obj in dets.det.items()
+    }
+
+    def write(tmp: Path):
+        for fid, obj in kept.items():
+            (tmp / f"{fid}.txt").write_text("".join(line + "\n" for line in obj.lines))
+
+    _write_tree_atomic(Path(out_dir), write, force)
+    return {
+        "n_frames": len(dets.ids),
+        "n_in": sum(len(f) for f in dets.det.values()),
+        "n_kept": sum(len(k) for k in kept.values()),
+        "distance_frame": distance_frame(calib_dir),
+    }
+
+
+@dataclass(frozen=True)
+class LabelledSet:
+    """Ground truth and detections of the same frames, with optional calibrations."""
+
+    ids: list[str]
+    gt: dict[str, KittiObjects]
+    det: dict[str, KittiObjects]
+    calibs: dict[str, Calibration] | None
+    calib_dir: str | None
+
+    def calib(self, fid: str) -> Calibration | None:
+        return None if self.calibs is None else self.calibs[fid]
+
+    def filtered(self, model: ThresholdModel, mode: DistanceMode = "horizontal") -> LabelledSet:
+        """The same set with only the detections that pass ``model``."""
+        det = {f: filter_objects(o, model, self.calib(f), mode) for f, o in self.det.items()}
+        return LabelledSet(self.ids, self.gt, det, self.calibs, self.calib_dir)
+
+    def box_pairs(self, classes: Sequence[str]) -> list[tuple]:
+        """Per frame, (ground truth, detections) of ``classes`` as Boxes3D."""
+        wanted = list(classes)
+        out = []
+        for fid in self.ids:
+            g, d = self.gt[fid], self.det[fid]
+            out.append(
+                (
+                    objects_to_boxes(g.subset(np.isin(g.type, wanted)), self.calib(fid)),
+                    objects_to_boxes(d.subset(np.isin(d.type, wanted)), self.calib(fid)),
+                )
+            )
+        return out
+
+
+def load_labelled_set(gt_dir, det_dir, calib_dir=None, progress: Progress = _identity):
+    """Read a ground-truth and a detection directory of the same frames."""
+    ids = matching_ids(gt_dir, det_dir)
+    gt = load_frames(gt_dir, False, ids, progress)
+    det = load_frames(det_dir, True, ids, progress)
+    calibs = load_calibrations(calib_dir, ids)
+    return LabelledSet(ids, gt, det, calibs, None if calib_dir is None else str(calib_dir))
+
+
+def matching_description(match: str, iou: float | None, classes: Sequence[str]) -> dict:
+    """How rates were matched, for reports."""
+    if match == "center":
+        return {"mode": "center", "iou": None, "max_center_m": 2.0}
+    iou_text = (
+        f"{iou:g}"
+        if iou is not None
+        else ", ".join(f"{c} {KITTI_MIN_IOU.get(c, 0.7):g}" for c in classes)
+    )
+    return {"mode": match, "iou": iou_text, "max_center_m": None}
+
+
+def match_table(
+    data: LabelledSet,
+    classes: Sequence[str] = DEFAULT_CLASSES,
+    match: str = "3d",
+    iou: float | None = None,
+    mode: DistanceMode = "horizontal",
+    exclusive: bool = True,
+):
+    """The :class:`~adathresh.metrics.MatchTable` of a labelled set's evaluated classes."""
+    return match_dataset(
+        data.box_pairs(classes),
+        mode=match,
+        iou=iou,  # type: ignore[arg-type]
+        distance_mode=mode,
+        exclusive=exclusive,
+    )
+
+
+def evaluate(
+    data: LabelledSet,
+    classes: Sequence[str] = DEFAULT_CLASSES,
+    match: str = "3d",
+    iou: float | None = None,
+    bins_m: Sequence[float] = DEFAULT_BINS_M,
+    mode: DistanceMode = "horizontal",
+) -> dict:
+    """KITTI AP and the paper's rates of a labelled set.
+
+    Returns
+    -------
+    dict
+        ``classes`` (AP per class, see :func:`adathresh.kitti.eval.evaluate_ap`),
+        ``overall`` and ``by_distance`` (rates of the evaluated classes,
+        DontCare excluded), ``by_class``, ``matching``, ``distance_frame`` and
+        ``n_frames``.
+    """
+    ap = evaluate_ap([data.gt[f] for f in data.ids], [data.det[f] for f in data.ids], classes)
+    matching = matching_description(match, iou, classes)
+    report = rate_report(
+        match_table(data, classes, match, iou, mode), bins_m=bins_m, matching=matching
+    ).to_dict()
+    return {
+        "classes": ap,
+        "overall": report["overall"],
+        "by_distance": report["by_distance"],
+        "by_class": {c: r for c, r in report["by_class"].items() if c in set(classes)},
+        "matching": matching,
+        "distance_frame": distance_frame(data.calib_dir),
+        "n_frames": len(data.ids),
+    }

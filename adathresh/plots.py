@@ -1,0 +1,93 @@
+"""Figures (matplotlib, from the ``viz`` extra): the paper's Figure 3 view of a threshold."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from adathresh.fit import BinStatistics
+from adathresh.thresholds import ThresholdModel
+from adathresh.types import MissingDependency
+
+
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend, or a clear error."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise MissingDependency("plots need matplotlib: pip install 'adathresh[viz]'") from None
+    return plt
+
+
+def save_figure(fig, path: str | os.PathLike) -> Path:
+    """Save a figure so that ``path`` is complete or untouched, then close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+        pyplot().close(fig)
+    return path
+
+
+def plot_threshold_curves(
+    models: dict[str, ThresholdModel],
+    path: str | os.PathLike,
+    stats: BinStatistics | None = None,
+    samples: tuple[np.ndarray, np.ndarray] | None = None,
+    max_distance_m: float = 70.0,
+    title: str = "Confidence threshold vs distance",
+) -> Path:
+    """Threshold curves over distance, with per-bin score mean and std band.
+
+    Parameters
+    ----------
+    models : dict of name -> ThresholdModel
+        Curves to draw.
+    path : path
+        Output image (PNG by suffix).
+    stats : BinStatistics, optional
+        Per-bin score statistics: red dots at the means, a green band of one
+        standard deviation (the paper's Figure 3).
+    samples : (distance_m, score) arrays, optional
+        Individual detections, drawn as faint points.
+    max_distance_m : float
+        Right end of the distance axis.
+    """
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    if samples is not None:
+        ax.scatter(samples[0], samples[1], s=3, alpha=0.15, color="0.4", label="detections")
+    if stats is not None:
+        ok = stats.count > 0
+        x = stats.distance_m[ok]
+        ax.fill_between(
+            x,
+            (stats.mean - stats.std)[ok],
+            (stats.mean + stats.std)[ok],
+            color="tab:green",
+            alpha=0.25,
+            label="score mean ± std",
+        )
+        ax.plot(x, stats.mean[ok], "o", color="tab:red", label="score mean per bin")
+    d = np.linspace(0.0, max_distance_m, 701)
+    for name, model in models.items():
+        ax.plot(d, model(d), lw=2, label=name)
+    ax.set_xlabel("distance from ego [m]")
+    ax.set_ylabel("score threshold")
+    ax.set_xlim(0, max_distance_m)
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    return save_figure(fig, path)

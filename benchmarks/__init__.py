@@ -1,0 +1,1 @@
+"""Performance measurements (not pass/fail tests); run with ``make bench``."""
