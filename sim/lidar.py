@@ -1,0 +1,398 @@
+"""LiDAR sensor models and multi-sensor rigs, as data.
+
+Presets carry the manufacturers' vertical angle tables:
+
+* ``hdl32e``: Velodyne HDL-32E, elevations -30.67 ... +10.67 deg in 4/3 deg
+  steps (ROS ``velodyne_pointcloud/params/32db.yaml``; HDL-32E User's
+  Manual), 100 m range, 0.166 deg azimuth step at 10 Hz (a 46.08 us firing
+  cycle), +-2 cm range accuracy.
+* ``vlp32c``: Velodyne VLP-32C, elevations -25 ... +15 deg, dense 1/3 deg
+  spacing around the horizon, with per-laser azimuth offsets of +-1.4 and
+  +-4.2 deg (``VeloView-VLP-32C.yaml``), 200 m, 0.2 deg at 10 Hz, +-3 cm.
+* ``hdl64e``: Velodyne HDL-64E as it appears in KITTI's scans (for
+  comparison with KITTI): 64 rings, an upper block of 32 from +2.86 deg in
+  0.337 deg steps and a lower block of 32 ending at -23.6 deg in 0.495 deg
+  steps with a 0.667 deg gap, 0.18 deg azimuth step (2000 columns), 120 m.
+  These are the apparent ring elevations and spacing measured on the real
+  KITTI frames in ``shared/data/kitti_real`` (its README), not the factory
+  table, so that simulated densities compare with KITTI's.
+
+Beam divergence defaults to 3 mrad (LISA's and the snow simulation's value;
+the datasheets' figures were not confirmed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adathresh.types import InputError, frozen_array
+
+_HDL32E_ELEVATION_DEG = np.array(
+    [
+        -30.67,
+        -9.33,
+        -29.33,
+        -8.00,
+        -28.00,
+        -6.67,
+        -26.67,
+        -5.33,
+        -25.33,
+        -4.00,
+        -24.00,
+        -2.67,
+        -22.67,
+        -1.33,
+        -21.33,
+        0.00,
+        -20.00,
+        1.33,
+        -18.67,
+        2.67,
+        -17.33,
+        4.00,
+        -16.00,
+        5.33,
+        -14.67,
+        6.67,
+        -13.33,
+        8.00,
+        -12.00,
+        9.33,
+        -10.67,
+        10.67,
+    ]
+)
+_VLP32C_ELEVATION_DEG = np.array(
+    [
+        -25.0,
+        -1.0,
+        -1.667,
+        -15.639,
+        -11.31,
+        0.0,
+        -0.667,
+        -8.843,
+        -7.254,
+        0.333,
+        -0.333,
+        -6.148,
+        -5.333,
+        1.333,
+        0.667,
+        -4.0,
+        -4.667,
+        1.667,
+        1.0,
+        -3.667,
+        -3.333,
+        3.333,
+        2.333,
+        -2.667,
+        -3.0,
+        7.0,
+        4.667,
+        -2.333,
+        -2.0,
+        15.0,
+        10.333,
+        -1.333,
+    ]
+)
+_VLP32C_AZIMUTH_OFFSET_DEG = np.array(
+    [
+        1.4,
+        -4.2,
+        1.4,
+        -1.4,
+        1.4,
+        -1.4,
+        4.2,
+        -1.4,
+        1.4,
+        -4.2,
+        1.4,
+        -1.4,
+        4.2,
+        -1.4,
+        4.2,
+        -1.4,
+        1.4,
+        -4.2,
+        1.4,
+        -4.2,
+        4.2,
+        -1.4,
+        1.4,
+        -1.4,
+        1.4,
+        -1.4,
+        1.4,
+        -4.2,
+        4.2,
+        -1.4,
+        1.4,
+        -1.4,
+    ]
+)
+
+
+def _hdl64e_kitti_elevation_deg() -> np.ndarray:
+    upper = 2.86 - 0.337 * np.arange(32)
+    lower = upper[-1] - 0.667 - 0.495 * np.arange(32)
+    return np.concatenate([upper, lower])
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """A spinning LiDAR.
+
+    Attributes
+    ----------
+    name : str
+    elevation_deg : ndarray, shape (B,)
+        Elevation of each laser in firing order (laser id), degrees.
+    azimuth_offset_deg : ndarray, shape (B,)
+        Per-laser azimuth offset added to the column azimuth, degrees.
+    n_azimuth : int
+        Columns per revolution (firings per laser per sweep).
+    rotation_hz : float
+        Revolutions per second (one sweep per revolution).
+    min_range_m, max_range_m : float
+        Returns closer or farther are lost.
+    range_noise_m : float
+        Standard deviation of the range error of a clear-weather return.
+    beam_divergence_rad : float
+        Full-angle divergence (footprint diameter grows by this per metre).
+    intensity_falloff : float
+        Exponent of the range falloff applied to reflectivity x cos(incidence)
+        for the reported intensity: 0 models the range-compensated
+        reflectivity Velodyne sensors report, 2 the raw 1/R^2 power.
+    """
+
+    name: str
+    elevation_deg: np.ndarray
+    azimuth_offset_deg: np.ndarray
+    n_azimuth: int
+    rotation_hz: float = 10.0
+    min_range_m: float = 0.5
+    max_range_m: float = 100.0
+    range_noise_m: float = 0.02
+    beam_divergence_rad: float = 3e-3
+    intensity_falloff: float = 0.0
+
+    def __post_init__(self):
+        el = frozen_array(self.elevation_deg, "elevation_deg", np.float64, (None,))
+        if len(el) < 1 or np.any(np.abs(el) >= 90):
+            raise InputError("elevation_deg: needs at least one beam, each within (-90, 90) deg")
+        object.__setattr__(self, "elevation_deg", el)
+        object.__setattr__(
+            self,
+            "azimuth_offset_deg",
+            frozen_array(self.azimuth_offset_deg, "azimuth_offset_deg", np.float64, (len(el),)),
+        )
+        if int(self.n_azimuth) != self.n_azimuth or self.n_azimuth < 1:
+            raise InputError(f"n_azimuth: must be a positive integer, got {self.n_azimuth!r}")
+        object.__setattr__(self, "n_azimuth", int(self.n_azimuth))
+        for name in ("rotation_hz", "max_range_m", "beam_divergence_rad"):
+            if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
+                raise InputError(f"{name}: must be a finite number > 0")
+        if not 0 <= self.min_range_m < self.max_range_m:
+            raise InputError("min_range_m: must satisfy 0 <= min_range_m < max_range_m")
+        if not np.isfinite(self.range_noise_m) or self.range_noise_m < 0:
+            raise InputError("range_noise_m: must be a finite number >= 0")
+        if not np.isfinite(self.intensity_falloff) or self.intensity_falloff < 0:
+            raise InputError("intensity_falloff: must be a finite number >= 0")
+
+    @property
+    def n_beams(self) -> int:
+        return len(self.elevation_deg)
+
+    @property
+    def n_rays(self) -> int:
+        return self.n_beams * self.n_azimuth
+
+    @property
+    def azimuth_step_deg(self) -> float:
+        return 360.0 / self.n_azimuth
+
+    def column_azimuth_deg(self) -> np.ndarray:
+        """Azimuth of each column, shape (A,), degrees in [-180, 180)."""
+        return -180.0 + self.azimuth_step_deg * np.arange(self.n_azimuth)
+
+    def ray_azimuth_deg(self) -> np.ndarray:
+        """Azimuth of every ray, shape (B, A): column azimuth plus laser offset."""
+        az = self.column_azimuth_deg()[None, :] + self.azimuth_offset_deg[:, None]
+        return (az + 180.0) % 360.0 - 180.0
+
+    def ray_directions(self) -> np.ndarray:
+        """Unit directions of every ray in the sensor frame, shape (B, A, 3)."""
+        el = np.radians(self.elevation_deg)[:, None]
+        az = np.radians(self.ray_azimuth_deg())
+        return np.stack(
+            [
+                np.cos(el) * np.cos(az),
+                np.cos(el) * np.sin(az),
+                np.broadcast_to(np.sin(el), az.shape),
+            ],
+            axis=-1,
+        )
+
+    def firing_time_s(self) -> np.ndarray:
+        """Time of each column within the sweep, shape (A,), seconds from its start."""
+        return np.arange(self.n_azimuth) / (self.n_azimuth * self.rotation_hz)
+
+
+def hdl32e() -> SensorModel:
+    """Velodyne HDL-32E (see the module docstring for sources)."""
+    return SensorModel(
+        "hdl32e",
+        _HDL32E_ELEVATION_DEG,
+        np.zeros(32),
+        n_azimuth=2170,
+        max_range_m=100.0,
+        range_noise_m=0.02,
+    )
+
+
+def vlp32c() -> SensorModel:
+    """Velodyne VLP-32C with its per-laser azimuth offsets."""
+    return SensorModel(
+        "vlp32c",
+        _VLP32C_ELEVATION_DEG,
+        _VLP32C_AZIMUTH_OFFSET_DEG,
+        n_azimuth=1800,
+        max_range_m=200.0,
+        range_noise_m=0.03,
+    )
+
+
+def hdl64e() -> SensorModel:
+    """Velodyne HDL-64E with KITTI's apparent ring elevations."""
+    return SensorModel(
+        "hdl64e",
+        _hdl64e_kitti_elevation_deg(),
+        np.zeros(64),
+        n_azimuth=2000,
+        max_range_m=120.0,
+        range_noise_m=0.02,
+    )
+
+
+SENSORS = {"hdl32e": hdl32e, "vlp32c": vlp32c, "hdl64e": hdl64e}
+
+
+def sensor_preset(name: str) -> SensorModel:
+    """A sensor model by preset name."""
+    try:
+        return SENSORS[name]()
+    except KeyError:
+        raise InputError(f"sensor: unknown preset {name!r}; valid: {', '.join(SENSORS)}") from None
+
+
+def mount_pose(x: float, y: float, z: float, yaw_deg: float = 0.0) -> np.ndarray:
+    """4x4 sensor-to-vehicle transform of a level sensor at (x, y, z) turned by yaw."""
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    pose = np.eye(4)
+    pose[:2, :2] = [[c, -s], [s, c]]
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+@dataclass(frozen=True)
+class Rig:
+    """Sensors mounted on a vehicle.
+
+    Attributes
+    ----------
+    name : str
+    sensors : tuple of SensorModel
+    poses : tuple of ndarray (4, 4)
+        Sensor-to-vehicle transforms; sensors are level (yaw only), which the
+        fast raycaster relies on.
+    vehicle_length_m, vehicle_width_m, vehicle_height_m : float
+        The carrying vehicle's body, for its own box in the scene.
+    reference_x_m : float
+        Longitudinal position of the vehicle reference point (rear axle)
+        measured from the body centre; the vehicle frame's origin sits there.
+    """
+
+    name: str
+    sensors: tuple
+    poses: tuple
+    vehicle_length_m: float
+    vehicle_width_m: float
+    vehicle_height_m: float
+    reference_x_m: float = 0.0
+
+    def __post_init__(self):
+        if len(self.sensors) != len(self.poses) or not self.sensors:
+            raise InputError("rig: needs one pose per sensor and at least one sensor")
+        poses = tuple(frozen_array(p, "pose", np.float64, (4, 4)) for p in self.poses)
+        for p in poses:
+            if not np.allclose(p[2, :3], [0, 0, 1]) or not np.allclose(p[:2, 2], 0):
+                raise InputError("rig: sensors must be mounted level (rotation about z only)")
+        object.__setattr__(self, "sensors", tuple(self.sensors))
+        object.__setattr__(self, "poses", poses)
+
+
+def _rig(name, sensor, mounts, length, width, height, reference_x):
+    return Rig(
+        name,
+        tuple(sensor() for _ in mounts),
+        tuple(mount_pose(*m) for m in mounts),
+        length,
+        width,
+        height,
+        reference_x,
+    )
+
+
+def car_1x32() -> Rig:
+    """A passenger car (4.5 x 1.8 x 1.5 m) with one HDL-32E on the roof centre."""
+    return _rig("car_1x32", hdl32e, [(1.35, 0.0, 1.9, 0.0)], 4.5, 1.8, 1.5, -1.35)
+
+
+def van_4x32() -> Rig:
+    """A van (5.2 x 2.0 x 2.0 m; the paper's Kia Carnival) with four VLP-32C at the roof corners."""
+    hx, hy, z = 2.5, 0.95, 2.15
+    ref = -1.6
+    mounts = [
+        (hx - ref, hy, z, 45.0),
+        (hx - ref, -hy, z, -45.0),
+        (-hx - ref, hy, z, 135.0),
+        (-hx - ref, -hy, z, -135.0),
+    ]
+    return _rig("van_4x32", vlp32c, mounts, 5.2, 2.0, 2.0, ref)
+
+
+def bus_6x32() -> Rig:
+    """A 12 m city bus (12 x 2.55 x 3.2 m; the paper's Hyundai Elec-city) with six VLP-32C.
+
+    Front and rear corners look diagonally out, two mid-side sensors look
+    sideways, so that together they cover 360 degrees around the body.
+    """
+    hx, hy, z = 5.9, 1.2, 3.3
+    ref = -3.5
+    mounts = [
+        (hx - ref, hy, z, 45.0),
+        (hx - ref, -hy, z, -45.0),
+        (-ref, hy, z, 90.0),
+        (-ref, -hy, z, -90.0),
+        (-hx - ref, hy, z, 135.0),
+        (-hx - ref, -hy, z, -135.0),
+    ]
+    return _rig("bus_6x32", vlp32c, mounts, 12.0, 2.55, 3.2, ref)
+
+
+RIGS = {"car_1x32": car_1x32, "van_4x32": van_4x32, "bus_6x32": bus_6x32}
+
+
+def rig_preset(name: str) -> Rig:
+    """A rig by preset name."""
+    try:
+        return RIGS[name]()
+    except KeyError:
+        raise InputError(f"rig: unknown preset {name!r}; valid: {', '.join(RIGS)}") from None
