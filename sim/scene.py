@@ -1,0 +1,271 @@
+"""The 3D scene: static road geometry and the traffic's vehicles as analytic primitives.
+
+Static part (built once per episode from the road layout): one ground plane
+whose reflectivity depends on where a ray lands (asphalt, lane markings,
+shoulders), a guardrail along each road edge, and poles along the shoulders
+(slots for roadside objects; porous vegetation is :mod:`weather.vegetation`'s).
+Dynamic part (every frame): one upright, yawed box per vehicle, per-vehicle
+paint reflectivity, and the ego's own body, which occludes but returns nothing
+(self-returns are cropped, as every real pipeline does).
+
+Every primitive carries a tag; :class:`Scene` maps a tag to the object id,
+the :class:`~sim.scan.Source` class and the reflectivity at the hit point.
+
+Reflectivities at 905 nm (diffuse, 0..1): asphalt 0.15, retroreflective lane
+paint 0.7, grass shoulder 0.35, galvanised guardrail 0.5, poles 0.45, vehicle
+paint drawn per vehicle from U(0.1, 0.8) (black to white paint). These are
+typical values, not measurements of a particular road.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from adathresh.types import InputError
+from sim.raycast.primitives import Primitives
+from sim.scan import Source
+
+GROUND_TAG = 0
+"""Tag of the ground plane; object id -1, source GROUND."""
+
+STRIPE_LENGTH_M = 3.0
+STRIPE_PERIOD_M = 12.0
+MARKING_WIDTH_M = 0.15
+
+
+@dataclass(frozen=True)
+class RoadLayout:
+    """The road as the scene needs it (world frame: x along the road, y left).
+
+    Attributes
+    ----------
+    lane_center_y_m : tuple of float
+        Lane centre positions.
+    lane_width_m : float
+    boundary_y_m : tuple of float
+        Lateral position of every lane boundary, outer edges included.
+    boundary_striped : tuple of bool
+        Per boundary: striped (True) or continuous line.
+    x_start_m, x_end_m : float
+        Longitudinal extent of the road.
+    """
+
+    lane_center_y_m: tuple
+    lane_width_m: float
+    boundary_y_m: tuple
+    boundary_striped: tuple
+    x_start_m: float = 0.0
+    x_end_m: float = 10_000.0
+
+    def __post_init__(self):
+        if len(self.boundary_y_m) != len(self.boundary_striped) or len(self.boundary_y_m) < 2:
+            raise InputError("boundary_y_m: needs at least two boundaries, one type each")
+        if self.lane_width_m <= 0 or self.x_end_m <= self.x_start_m:
+            raise InputError("road: lane width must be > 0 and x_end_m > x_start_m")
+
+    @classmethod
+    def straight(cls, lanes: int, lane_width_m: float = 4.0, length_m: float = 10_000.0):
+        """A straight road with lanes centred at y = 0, -w, -2w, ... (to the right)."""
+        if lanes < 1:
+            raise InputError(f"lanes: must be >= 1, got {lanes}")
+        centers = tuple(-lane_width_m * i for i in range(lanes))
+        bounds = tuple(lane_width_m / 2 - lane_width_m * i for i in range(lanes + 1))
+        striped = tuple(0 < i < lanes for i in range(lanes + 1))
+        return cls(centers, lane_width_m, bounds, striped, 0.0, length_m)
+
+    @property
+    def edges_y_m(self) -> tuple[float, float]:
+        """(right, left) road edges."""
+        return min(self.boundary_y_m), max(self.boundary_y_m)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Roadside furniture and reflectivities (see the module docstring)."""
+
+    shoulder_m: float = 2.5
+    guardrail: bool = True
+    guardrail_offset_m: float = 1.0
+    guardrail_height_m: float = 0.75
+    pole_spacing_m: float = 50.0
+    pole_radius_m: float = 0.1
+    pole_height_m: float = 8.0
+    asphalt_reflectivity: float = 0.15
+    marking_reflectivity: float = 0.7
+    shoulder_reflectivity: float = 0.35
+    guardrail_reflectivity: float = 0.5
+    pole_reflectivity: float = 0.45
+    paint_reflectivity_range: tuple = (0.1, 0.8)
+
+    def __post_init__(self):
+        for name in (
+            "asphalt_reflectivity",
+            "marking_reflectivity",
+            "shoulder_reflectivity",
+            "guardrail_reflectivity",
+            "pole_reflectivity",
+        ):
+            if not 0 < getattr(self, name) <= 1:
+                raise InputError(f"{name}: must lie in (0, 1]")
+        lo, hi = self.paint_reflectivity_range
+        if not 0 < lo <= hi <= 1:
+            raise InputError("paint_reflectivity_range: need 0 < low <= high <= 1")
+        for name in (
+            "shoulder_m",
+            "guardrail_offset_m",
+            "guardrail_height_m",
+            "pole_radius_m",
+            "pole_height_m",
+            "pole_spacing_m",
+        ):
+            if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
+                raise InputError(f"{name}: must be a finite number > 0")
+
+
+@dataclass(frozen=True)
+class VehicleBox:
+    """One vehicle for the scene: an upright box in the world frame."""
+
+    object_id: int
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    length_m: float
+    width_m: float
+    height_m: float
+    reflectivity: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Primitives in the world frame plus what each tag means.
+
+    Attributes
+    ----------
+    primitives : Primitives
+    tag_object_id : ndarray of int32, shape (n_tags,)
+    tag_source : ndarray of uint8, shape (n_tags,)
+        ``Source.NONE`` marks occluders that return nothing (the ego's body).
+    tag_reflectivity : ndarray, shape (n_tags,)
+        Reflectivity of every tag but the ground, whose reflectivity depends
+        on the hit point (:meth:`ground_reflectivity`).
+    road : RoadLayout
+    config : SceneConfig
+    """
+
+    primitives: Primitives
+    tag_object_id: np.ndarray
+    tag_source: np.ndarray
+    tag_reflectivity: np.ndarray
+    road: RoadLayout
+    config: SceneConfig = field(default_factory=SceneConfig)
+
+    def ground_reflectivity(self, x_m, y_m) -> np.ndarray:
+        """Reflectivity of the ground at world points (lane paint, asphalt, shoulder)."""
+        x, y = np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
+        cfg, road = self.config, self.road
+        right, left = road.edges_y_m
+        rho = np.where(
+            (y >= right) & (y <= left), cfg.asphalt_reflectivity, cfg.shoulder_reflectivity
+        )
+        on_stripe = np.mod(x - road.x_start_m, STRIPE_PERIOD_M) < STRIPE_LENGTH_M
+        for by, striped in zip(road.boundary_y_m, road.boundary_striped, strict=True):
+            line = np.abs(y - by) <= MARKING_WIDTH_M / 2
+            if striped:
+                line &= on_stripe
+            rho = np.where(line, cfg.marking_reflectivity, rho)
+        return rho
+
+
+@dataclass(frozen=True)
+class StaticScene:
+    """The part of the scene that does not move, built once per episode."""
+
+    road: RoadLayout
+    config: SceneConfig
+    boxes: tuple  # (center, half, yaw, reflectivity)
+    cylinders: tuple  # (center_xy, (z0, z1), radius, reflectivity)
+
+
+def build_static(road: RoadLayout, config: SceneConfig = SceneConfig()) -> StaticScene:
+    """Guardrails along both road edges and poles along the shoulders."""
+    right, left = road.edges_y_m
+    length = road.x_end_m - road.x_start_m
+    mid_x = 0.5 * (road.x_start_m + road.x_end_m)
+    boxes, cylinders = [], []
+    if config.guardrail:
+        h = config.guardrail_height_m
+        for edge, side in ((right, -1.0), (left, 1.0)):
+            y = edge + side * config.guardrail_offset_m
+            # A W-beam rail: a thin plate from 0.45 m to its top height on posts.
+            boxes.append(
+                ((mid_x, y, h - 0.15), (length / 2, 0.05, 0.15), 0.0, config.guardrail_reflectivity)
+            )
+    pole_x = np.arange(road.x_start_m, road.x_end_m, config.pole_spacing_m)
+    for edge, side in ((right, -1.0), (left, 1.0)):
+        y = edge + side * (config.shoulder_m - 0.5)
+        for x in pole_x:
+            cylinders.append(
+                (
+                    (x, y),
+                    (0.0, config.pole_height_m),
+                    config.pole_radius_m,
+                    config.pole_reflectivity,
+                )
+            )
+    return StaticScene(road, config, tuple(boxes), tuple(cylinders))
+
+
+def assemble(
+    static: StaticScene,
+    vehicles: list[VehicleBox],
+    ego: VehicleBox | None = None,
+    window: tuple[float, float] | None = None,
+) -> Scene:
+    """The full scene of one frame.
+
+    Parameters
+    ----------
+    static : StaticScene
+    vehicles : list of VehicleBox
+        Other vehicles; their object ids become the ids reported for hits.
+    ego : VehicleBox, optional
+        The carrying vehicle's body: occludes, returns nothing.
+    window : (x_min, x_max), optional
+        Keep only static poles in this x range (the sensors' reach), so a
+        10 km road does not cost 400 poles per sweep.
+    """
+    boxes, cylinders, ids, sources, rho = [], [], [-1], [Source.GROUND], [0.0]
+
+    def add(kind, geometry, object_id, source, reflectivity):
+        tag = len(ids)
+        kind.append((*geometry, tag))
+        ids.append(object_id)
+        sources.append(source)
+        rho.append(reflectivity)
+
+    for center, half, yaw, r in static.boxes:
+        add(boxes, (center, half, yaw), -1, Source.STRUCTURE, r)
+    for center, z, radius, r in static.cylinders:
+        if window is None or window[0] <= center[0] <= window[1]:
+            add(cylinders, (center, z, radius), -1, Source.STRUCTURE, r)
+    for v in vehicles:
+        add(boxes, _box(v), v.object_id, Source.VEHICLE, v.reflectivity)
+    if ego is not None:
+        add(boxes, _box(ego), ego.object_id, Source.NONE, 0.0)
+    prims = Primitives.build(0.0, GROUND_TAG, boxes, cylinders)
+    return Scene(
+        prims,
+        np.array(ids, np.int32),
+        np.array(sources, np.uint8),
+        np.array(rho, np.float64),
+        static.road,
+        static.config,
+    )
+
+
+def _box(v: VehicleBox):
+    half = (v.length_m / 2, v.width_m / 2, v.height_m / 2)
+    return (v.x_m, v.y_m, v.height_m / 2), half, v.yaw_rad
