@@ -129,3 +129,41 @@ class Primitives:
             self.cyl_radius,
             self.cyl_tag,
         )
+
+
+@dataclass(frozen=True)
+class TriangleMesh:
+    """A triangle mesh with one tag, in the same z-up frame as the primitives.
+
+    Attributes
+    ----------
+    vertices : ndarray, shape (v, 3), float64
+        Vertex positions in metres.
+    faces : ndarray, shape (f, 3), int64
+        Vertex indices of each triangle, counter-clockwise seen from outside.
+    tag : int
+        Tag reported for a ray that hits any of its triangles.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    tag: int
+
+    def __post_init__(self):
+        vertices = frozen_array(self.vertices, "vertices", np.float64, (None, 3))
+        faces = frozen_array(self.faces, "faces", np.int64, (None, 3))
+        if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
+            raise InputError(f"faces: vertex index out of range 0..{len(vertices) - 1}")
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "faces", faces)
+        object.__setattr__(self, "tag", int(self.tag))
+
+    @property
+    def triangles(self) -> np.ndarray:
+        """Corner positions of every triangle, shape (f, 3, 3)."""
+        return self.vertices[self.faces]
+
+    @classmethod
+    def from_trimesh(cls, mesh, tag: int) -> TriangleMesh:
+        """From a ``trimesh.Trimesh`` (or anything with ``vertices`` and ``faces``)."""
+        return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), tag)
