@@ -265,7 +265,9 @@ def sweep_directions(sensor: SensorModel) -> np.ndarray:
     )
 
 
-def cast_sweep(prims: Primitives, sensor: SensorModel) -> tuple[np.ndarray, np.ndarray]:
+def cast_sweep(
+    prims: Primitives, sensor: SensorModel, meshes: tuple[TriangleMesh, ...] | list = ()
+) -> tuple[np.ndarray, np.ndarray]:
     """One full sweep from the sensor origin, every ray against every primitive.
 
     Parameters
@@ -273,6 +275,8 @@ def cast_sweep(prims: Primitives, sensor: SensorModel) -> tuple[np.ndarray, np.n
     prims : Primitives
         Scene geometry in the sensor frame.
     sensor : SensorModel
+    meshes : sequence of TriangleMesh
+        Extra triangle geometry in the sensor frame.
 
     Returns
     -------
@@ -281,8 +285,9 @@ def cast_sweep(prims: Primitives, sensor: SensorModel) -> tuple[np.ndarray, np.n
     tag : ndarray, shape (B, A), int32
         Tag hit, ``NO_HIT`` where the range is inf.
     """
+    check_sweep_inputs(prims, sensor)
     dirs = sweep_directions(sensor)
-    t, tag = cast_rays(prims, dirs.reshape(-1, 3), max_range_m=sensor.max_range_m)
+    t, tag = cast_rays(prims, dirs.reshape(-1, 3), meshes=meshes, max_range_m=sensor.max_range_m)
     shape = dirs.shape[:2]
     return t.reshape(shape), tag.reshape(shape)
 
