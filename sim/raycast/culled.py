@@ -275,8 +275,10 @@ def cast_sweep(prims: Primitives, sensor: SensorModel) -> tuple[np.ndarray, np.n
     range_m : ndarray, shape (B, A), float64
         Range of the nearest hit within ``sensor.max_range_m``, inf otherwise.
     tag : ndarray, shape (B, A), int32
-        Tag hit, ``NO_HIT`` where the range is inf. Identical to
-        :func:`sim.raycast.reference.cast_sweep`, ties included.
+        Tag hit, ``NO_HIT`` where the range is inf. The same tags as
+        :func:`sim.raycast.reference.cast_sweep`, exact ties included, and the
+        same ranges (the same IEEE operations in the same order: bit-identical
+        in the tests).
     """
     check_sweep_inputs(prims, sensor)
     if numba is None:

@@ -11,6 +11,9 @@ geometry (coordinates of at most a few hundred metres): a float32 step there
 is tens of micrometres, while world coordinates kilometres from the origin
 would cost millimetres.
 
+Surfaces that coincide exactly (an exact tie in t) are resolved by Embree in
+no documented order, unlike the reference's first-in-order rule.
+
 ``embreex`` is imported when first used; without it the functions raise
 :class:`adathresh.types.MissingDependency` naming the extra to install.
 """

@@ -166,6 +166,19 @@ def test_nearer_primitive_occludes_and_exact_ties_go_to_the_earlier():
     np.testing.assert_allclose(t, [np.hypot(10.0, 1.0), 10.0])
 
 
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_coincident_primitives_tie_to_the_first_in_order(backend):
+    box = ((8.0, 2.0, 0.0), (1.0, 1.5, 1.0), 0.3)
+    pole = ((-6.0, -3.0), (-1.0, 2.0), 0.4)
+    prims = Primitives.build(
+        boxes=[(*box, 5), (*box, 4)],
+        cylinders=[(*pole, 9), (*pole, 8), ((-6.0, -3.0), (-1, 2), 0.2, 7)],
+    )
+    _, tag = cast_sweep(prims, vlp32c(), backend)
+    assert (tag == 5).sum() > 100 and (tag == 9).sum() > 100
+    assert not np.isin(tag, [4, 7, 8]).any()
+
+
 # -- backends agree --------------------------------------------------------------------------
 
 
