@@ -270,11 +270,13 @@ def test_triangulation_is_closed_and_outward():
     # The ground triangle faces up and covers the disc of the requested radius.
     a, b, c = ground.triangles[0]
     assert np.cross(b - a, c - a)[2] > 0 and np.all(ground.vertices[:, 2] == -2.0)
-    edge_normals = np.cross(ground.triangles[0] - np.roll(ground.triangles[0], 1, 0), [0, 0, 1])
-    inradius = np.abs(np.einsum("k,ik->i", a, edge_normals[:, :3])) / np.linalg.norm(
+    corners = ground.triangles[0]
+    starts = np.roll(corners, 1, axis=0)
+    edge_normals = np.cross(corners - starts, [0.0, 0.0, 1.0])
+    edge_distance = np.einsum("ik,ik->i", starts, edge_normals) / np.linalg.norm(
         edge_normals, axis=1
     )
-    assert inradius.min() == pytest.approx(50.0)
+    np.testing.assert_allclose(np.abs(edge_distance), 50.0)
 
 
 def test_embree_casts_arbitrary_meshes_like_the_reference():
