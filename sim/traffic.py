@@ -1021,8 +1021,7 @@ class HighwayTraffic:
             ``config.accel_range_mps2``. Braking stops the ego; it never
             reverses.
         """
-        if not self._vehicles:
-            raise RuntimeError("HighwayTraffic.step: call reset(seed) first")
+        self._require_reset()
         accel = _number("accel_mps2", accel_mps2)
         env = self._env
         if isinstance(self.scenario, CutIn) and not self._cut_in_started:
@@ -1042,6 +1041,7 @@ class HighwayTraffic:
 
     def state(self) -> TrafficState:
         """The current state (what the last reset or step returned)."""
+        self._require_reset()
         actors = tuple(_actor(i, v) for i, v in enumerate(self._vehicles))
         time_s = self._time_s()
         return TrafficState(
@@ -1054,6 +1054,11 @@ class HighwayTraffic:
 
     def close(self) -> None:
         self._env.close()
+
+    def _require_reset(self) -> None:
+        # The env's constructor built a scene from an unseeded generator: not ours to show.
+        if not self._vehicles:
+            raise RuntimeError("HighwayTraffic: call reset(seed) first")
 
     def _time_s(self) -> float:
         return self._step / self._env.config["policy_frequency"]
