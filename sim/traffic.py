@@ -725,9 +725,10 @@ def highway_config(config: TrafficConfig, scenario: Scenario) -> dict:
     """highway-env's configuration for ``config`` and ``scenario``: the only translation.
 
     The ego's acceleration goes through highway-env's ContinuousAction
-    (longitudinal only), whose range is our clamp. The observation is never
-    used (:meth:`HighwayTraffic.step` does not build one); reset builds one,
-    and the ego alone keeps that cheap.
+    (longitudinal only), whose range is our clamp. The observation is only
+    built by reset and never read; it stays highway-env's default (5
+    vehicles): ``vehicles_count=1`` would observe every vehicle, because
+    highway-env passes ``count=0`` to its neighbour search, meaning no limit.
     """
     return {
         "lanes_count": config.lanes_count,
@@ -746,7 +747,7 @@ def highway_config(config: TrafficConfig, scenario: Scenario) -> dict:
             "acceleration_range": list(config.accel_range_mps2),
             "clip": True,
         },
-        "observation": {"type": "Kinematics", "vehicles_count": 1},
+        "observation": {"type": "Kinematics"},
     }
 
 

@@ -173,7 +173,7 @@ def test_verify_highway_env_rejects_what_highway_env_would_ignore(empty_road):
     with pytest.raises(RuntimeError, match="lateal"):
         verify_highway_env(env, {"action": {"type": "ContinuousAction", "lateal": False}})
     with pytest.raises(RuntimeError, match="vehicles_count"):
-        verify_highway_env(env, {"observation": {"type": "Kinematics", "vehicles_count": 5}})
+        verify_highway_env(env, {"observation": {"type": "Kinematics", "vehicles_count": 3}})
     with pytest.raises(RuntimeError, match="for action"):
         verify_highway_env(env, {"action": {"type": "DiscreteMetaAction"}})
     verify_highway_env(env, empty_road._requested)
