@@ -13,7 +13,8 @@
   scripted situations (:data:`SCENARIO_NAMES`) replace the random traffic;
 * :meth:`HighwayTraffic.step` advances the road itself instead of calling
   ``env.step``, which would also build an observation and a reward that
-  nobody reads (about 2.5x the cost of the dynamics with 20 vehicles).
+  nobody reads (``benchmarks/bench_traffic.py``: ``env.step`` is about 2x
+  slower with 20 vehicles).
 
 Frames: highway-env's +y points to the driver's right and its headings turn
 from +x toward that +y. The world frame here has +y to the left (x along the
@@ -182,7 +183,12 @@ def _range(name: str, value, lo: float, hi: float) -> tuple[float, float]:
 
 
 def _vehicle_mix(value) -> tuple[tuple[str, float], ...]:
-    pairs = tuple(value.items()) if isinstance(value, Mapping) else tuple(value)
+    try:
+        pairs = [(name, f) for name, f in (value.items() if isinstance(value, Mapping) else value)]
+    except (TypeError, ValueError):
+        raise InputError(
+            f"vehicle_mix: expected {{class: fraction}} or (class, fraction) pairs, got {value!r}"
+        ) from None
     names = [name for name, _ in pairs]
     for name in names:
         _choice("vehicle_mix", name, VEHICLE_CLASSES)
@@ -709,14 +715,15 @@ def spawn_layout(config: TrafficConfig, ego_lane: int, rng: np.random.Generator)
     last_in_lane = {ego_lane: (config.ego_start_m, ego_length)}
     s = config.ego_start_m
     spawns = []
-    for body, lane, speed, step in zip(bodies, lanes, speeds, steps, strict=True):
+    draws = zip(bodies.tolist(), lanes.tolist(), speeds.tolist(), steps.tolist(), strict=True)
+    for body, lane, speed, step in draws:
         length = VEHICLE_CLASSES[names[body]].length_m
         s += step
-        if int(lane) in last_in_lane:
-            behind_s, behind_length = last_in_lane[int(lane)]
+        if lane in last_in_lane:
+            behind_s, behind_length = last_in_lane[lane]
             s = max(s, behind_s + (behind_length + length) / 2 + SPAWN_GAP_M)
-        last_in_lane[int(lane)] = (s, length)
-        spawns.append(Spawn(int(lane), float(s), float(speed), names[body]))
+        last_in_lane[lane] = (s, length)
+        spawns.append(Spawn(lane, s, speed, names[body]))
     return spawns
 
 
@@ -877,8 +884,8 @@ def _make_vehicle(cls: type, road, lane: int, s_m: float, speed_mps: float):
 
     vehicle = cls.make_on_lane(road, ("0", "1", lane), longitudinal=s_m, speed=speed_mps)
     if isinstance(vehicle, LinearVehicle):
-        # It logs regression features at every step for offline fitting: memory
-        # grows without bound and nobody reads them.
+        # It logs regression features at every step for offline fitting: an extra
+        # neighbour search per step, memory that grows without bound, never read.
         vehicle.collecting_data = False
     return vehicle
 
@@ -926,6 +933,13 @@ def _env_class() -> type:
 
             driver = utils.class_from_path(self.config["other_vehicles_type"])
             layout = spawn_layout(self._layout_config(), lane, self.np_random)
+            if layout and layout[-1].s_m > self.traffic.road_length_m:
+                log.warning(
+                    "traffic spawned up to %.0f m, beyond the %.0f m road: raise road_length_m "
+                    "or vehicles_density",
+                    layout[-1].s_m,
+                    self.traffic.road_length_m,
+                )
             for spawn in layout:
                 cls = _body_class(driver, spawn.vehicle_class)
                 vehicle = _make_vehicle(cls, self.road, spawn.lane, spawn.s_m, spawn.speed_mps)

@@ -150,6 +150,7 @@ def test_step_and_state_need_a_seeded_reset():
         ({"vehicle_mix": {"car": 0.5, "truck": 0.4}}, "vehicle_mix"),
         ({"vehicle_mix": {"car": 0.5, "tram": 0.5}}, "vehicle_mix"),
         ({"vehicle_mix": {"car": 1.5, "van": -0.5}}, "vehicle_mix"),
+        ({"vehicle_mix": "car"}, "vehicle_mix"),
     ],
 )
 def test_config_errors_name_the_field(kwargs, field):
@@ -354,6 +355,15 @@ def test_highway_env_collides_with_the_real_footprint():
         assert (vehicle.LENGTH, vehicle.WIDTH) == (12.0, 2.5)
         assert vehicle.diagonal == pytest.approx(math.hypot(12.0, 2.5))
         assert np.ptp(vehicle.polygon()[:, 0]) == pytest.approx(12.0)
+
+
+def test_traffic_beyond_the_road_is_reported(caplog):
+    config = TrafficConfig(vehicles_count=30, road_length_m=1500.0, vehicles_density=0.5)
+    traffic = HighwayTraffic(config)
+    with caplog.at_level("WARNING", logger="sim.traffic"):
+        state = traffic.reset(seed=0)
+    assert max(a.x_m for a in state.actors) > 1500.0
+    assert "beyond the 1500 m road" in caplog.text
 
 
 def test_spawn_layout_leaves_a_gap_in_each_lane():
