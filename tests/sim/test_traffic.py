@@ -1,6 +1,7 @@
 """sim.traffic: frame conversion, determinism, validation, ego control, scenarios."""
 
 import math
+import os
 import subprocess
 import sys
 
@@ -393,3 +394,24 @@ def test_dense_mixed_traffic_runs_a_full_episode():
     states = run(traffic, [0.0] * 400)
     assert states[-1].truncated and states[-1].time_s == 40.0
     assert all(len(s.actors) == 50 for s in states)
+
+
+@pytest.mark.slow
+def test_states_are_identical_across_processes():
+    code = (
+        "from sim.traffic import HighwayTraffic, TrafficConfig\n"
+        "t = HighwayTraffic(TrafficConfig(vehicles_count=30, driver='linear'))\n"
+        "t.reset(seed=11)\n"
+        "print(repr([t.step(-1.0 if k % 7 else 1.0) for k in range(60)][-1]))\n"
+    )
+    outputs = {
+        subprocess.run(
+            [sys.executable, "-c", code],
+            env={**os.environ, "PYTHONHASHSEED": hash_seed},
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        for hash_seed in ("1", "2")
+    }
+    assert len(outputs) == 1 and "TrafficState" in outputs.pop()
