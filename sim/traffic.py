@@ -45,6 +45,7 @@ import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
+from types import MappingProxyType
 from typing import ClassVar, NamedTuple
 
 import numpy as np
@@ -71,25 +72,29 @@ class VehicleClass:
     height_m: float
 
 
-VEHICLE_CLASSES: Mapping[str, VehicleClass] = {
-    body.name: body
-    for body in (
-        VehicleClass("car", 4.5, 1.8, 1.5),
-        VehicleClass("van", 5.2, 2.0, 2.0),
-        VehicleClass("truck", 12.0, 2.5, 3.5),
-        VehicleClass("bus", 12.0, 2.55, 3.2),
-    )
-}
+VEHICLE_CLASSES: Mapping[str, VehicleClass] = MappingProxyType(
+    {
+        body.name: body
+        for body in (
+            VehicleClass("car", 4.5, 1.8, 1.5),
+            VehicleClass("van", 5.2, 2.0, 2.0),
+            VehicleClass("truck", 12.0, 2.5, 3.5),
+            VehicleClass("bus", 12.0, 2.55, 3.2),
+        )
+    }
+)
 """Bodies by name; the ego is a ``car``."""
 
 EGO_CLASS = "car"
 
-DRIVER_MODELS: Mapping[str, str] = {
-    "idm": "highway_env.vehicle.behavior.IDMVehicle",
-    "linear": "highway_env.vehicle.behavior.LinearVehicle",
-    "aggressive": "highway_env.vehicle.behavior.AggressiveVehicle",
-    "defensive": "highway_env.vehicle.behavior.DefensiveVehicle",
-}
+DRIVER_MODELS: Mapping[str, str] = MappingProxyType(
+    {
+        "idm": "highway_env.vehicle.behavior.IDMVehicle",
+        "linear": "highway_env.vehicle.behavior.LinearVehicle",
+        "aggressive": "highway_env.vehicle.behavior.AggressiveVehicle",
+        "defensive": "highway_env.vehicle.behavior.DefensiveVehicle",
+    }
+)
 """Driver model names for the other vehicles -> highway-env behaviour classes."""
 
 LINE_TYPES = ("none", "striped", "continuous")
