@@ -23,6 +23,7 @@ the datasheets' figures were not confirmed).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -222,23 +223,33 @@ class SensorModel:
         """Azimuth of each column, shape (A,), degrees in [-180, 180)."""
         return -180.0 + self.azimuth_step_deg * np.arange(self.n_azimuth)
 
-    def ray_azimuth_deg(self) -> np.ndarray:
-        """Azimuth of every ray, shape (B, A): column azimuth plus laser offset."""
+    @functools.cached_property
+    def _ray_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        # Computed once per sensor: every sweep of every backend casts these exact rays.
         az = self.column_azimuth_deg()[None, :] + self.azimuth_offset_deg[:, None]
-        return (az + 180.0) % 360.0 - 180.0
-
-    def ray_directions(self) -> np.ndarray:
-        """Unit directions of every ray in the sensor frame, shape (B, A, 3)."""
+        az = (az + 180.0) % 360.0 - 180.0
         el = np.radians(self.elevation_deg)[:, None]
-        az = np.radians(self.ray_azimuth_deg())
-        return np.stack(
+        rad = np.radians(az)
+        dirs = np.stack(
             [
-                np.cos(el) * np.cos(az),
-                np.cos(el) * np.sin(az),
-                np.broadcast_to(np.sin(el), az.shape),
+                np.cos(el) * np.cos(rad),
+                np.cos(el) * np.sin(rad),
+                np.broadcast_to(np.sin(el), rad.shape),
             ],
             axis=-1,
         )
+        dirs = np.ascontiguousarray(dirs)
+        az.setflags(write=False)
+        dirs.setflags(write=False)
+        return az, dirs
+
+    def ray_azimuth_deg(self) -> np.ndarray:
+        """Azimuth of every ray, shape (B, A): column azimuth plus laser offset (read-only)."""
+        return self._ray_geometry[0]
+
+    def ray_directions(self) -> np.ndarray:
+        """Unit directions of every ray in the sensor frame, shape (B, A, 3) (read-only)."""
+        return self._ray_geometry[1]
 
     def firing_time_s(self) -> np.ndarray:
         """Time of each column within the sweep, shape (A,), seconds from its start."""

@@ -26,6 +26,7 @@ import numpy as np
 from adathresh.types import InputError
 from sim.raycast.primitives import Primitives
 from sim.scan import Source
+from sim.traffic import RoadGeometry
 
 GROUND_TAG = 0
 """Tag of the ground plane; object id -1, source GROUND."""
@@ -33,52 +34,6 @@ GROUND_TAG = 0
 STRIPE_LENGTH_M = 3.0
 STRIPE_PERIOD_M = 12.0
 MARKING_WIDTH_M = 0.15
-
-
-@dataclass(frozen=True)
-class RoadLayout:
-    """The road as the scene needs it (world frame: x along the road, y left).
-
-    Attributes
-    ----------
-    lane_center_y_m : tuple of float
-        Lane centre positions.
-    lane_width_m : float
-    boundary_y_m : tuple of float
-        Lateral position of every lane boundary, outer edges included.
-    boundary_striped : tuple of bool
-        Per boundary: striped (True) or continuous line.
-    x_start_m, x_end_m : float
-        Longitudinal extent of the road.
-    """
-
-    lane_center_y_m: tuple
-    lane_width_m: float
-    boundary_y_m: tuple
-    boundary_striped: tuple
-    x_start_m: float = 0.0
-    x_end_m: float = 10_000.0
-
-    def __post_init__(self):
-        if len(self.boundary_y_m) != len(self.boundary_striped) or len(self.boundary_y_m) < 2:
-            raise InputError("boundary_y_m: needs at least two boundaries, one type each")
-        if self.lane_width_m <= 0 or self.x_end_m <= self.x_start_m:
-            raise InputError("road: lane width must be > 0 and x_end_m > x_start_m")
-
-    @classmethod
-    def straight(cls, lanes: int, lane_width_m: float = 4.0, length_m: float = 10_000.0):
-        """A straight road with lanes centred at y = 0, -w, -2w, ... (to the right)."""
-        if lanes < 1:
-            raise InputError(f"lanes: must be >= 1, got {lanes}")
-        centers = tuple(-lane_width_m * i for i in range(lanes))
-        bounds = tuple(lane_width_m / 2 - lane_width_m * i for i in range(lanes + 1))
-        striped = tuple(0 < i < lanes for i in range(lanes + 1))
-        return cls(centers, lane_width_m, bounds, striped, 0.0, length_m)
-
-    @property
-    def edges_y_m(self) -> tuple[float, float]:
-        """(right, left) road edges."""
-        return min(self.boundary_y_m), max(self.boundary_y_m)
 
 
 @dataclass(frozen=True)
@@ -151,7 +106,7 @@ class Scene:
     tag_reflectivity : ndarray, shape (n_tags,)
         Reflectivity of every tag but the ground, whose reflectivity depends
         on the hit point (:meth:`ground_reflectivity`).
-    road : RoadLayout
+    road : RoadGeometry
     config : SceneConfig
     """
 
@@ -159,21 +114,21 @@ class Scene:
     tag_object_id: np.ndarray
     tag_source: np.ndarray
     tag_reflectivity: np.ndarray
-    road: RoadLayout
+    road: RoadGeometry
     config: SceneConfig = field(default_factory=SceneConfig)
 
     def ground_reflectivity(self, x_m, y_m) -> np.ndarray:
         """Reflectivity of the ground at world points (lane paint, asphalt, shoulder)."""
         x, y = np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
         cfg, road = self.config, self.road
-        right, left = road.edges_y_m
-        rho = np.where(
-            (y >= right) & (y <= left), cfg.asphalt_reflectivity, cfg.shoulder_reflectivity
-        )
-        on_stripe = np.mod(x - road.x_start_m, STRIPE_PERIOD_M) < STRIPE_LENGTH_M
-        for by, striped in zip(road.boundary_y_m, road.boundary_striped, strict=True):
+        on_road = (y >= road.y_min_m) & (y <= road.y_max_m)
+        rho = np.where(on_road, cfg.asphalt_reflectivity, cfg.shoulder_reflectivity)
+        on_stripe = np.mod(x - road.start_x_m, STRIPE_PERIOD_M) < STRIPE_LENGTH_M
+        for by, kind in zip(road.boundary_y_m, road.boundary_line_types, strict=True):
+            if kind == "none":
+                continue
             line = np.abs(y - by) <= MARKING_WIDTH_M / 2
-            if striped:
+            if kind == "striped":
                 line &= on_stripe
             rho = np.where(line, cfg.marking_reflectivity, rho)
         return rho
@@ -183,17 +138,17 @@ class Scene:
 class StaticScene:
     """The part of the scene that does not move, built once per episode."""
 
-    road: RoadLayout
+    road: RoadGeometry
     config: SceneConfig
     boxes: tuple  # (center, half, yaw, reflectivity)
     cylinders: tuple  # (center_xy, (z0, z1), radius, reflectivity)
 
 
-def build_static(road: RoadLayout, config: SceneConfig = SceneConfig()) -> StaticScene:
+def build_static(road: RoadGeometry, config: SceneConfig = SceneConfig()) -> StaticScene:
     """Guardrails along both road edges and poles along the shoulders."""
-    right, left = road.edges_y_m
-    length = road.x_end_m - road.x_start_m
-    mid_x = 0.5 * (road.x_start_m + road.x_end_m)
+    right, left = road.y_min_m, road.y_max_m
+    length = road.length_m
+    mid_x = road.start_x_m + length / 2
     boxes, cylinders = [], []
     if config.guardrail:
         h = config.guardrail_height_m
@@ -203,7 +158,7 @@ def build_static(road: RoadLayout, config: SceneConfig = SceneConfig()) -> Stati
             boxes.append(
                 ((mid_x, y, h - 0.15), (length / 2, 0.05, 0.15), 0.0, config.guardrail_reflectivity)
             )
-    pole_x = np.arange(road.x_start_m, road.x_end_m, config.pole_spacing_m)
+    pole_x = np.arange(road.start_x_m, road.start_x_m + length, config.pole_spacing_m)
     for edge, side in ((right, -1.0), (left, 1.0)):
         y = edge + side * (config.shoulder_m - 0.5)
         for x in pole_x:

@@ -619,6 +619,23 @@ class RoadGeometry:
             raise InputError(f"boundary_line_types: need {n + 1} of {LINE_TYPES}, got {types}")
         object.__setattr__(self, "boundary_line_types", types)
 
+    @classmethod
+    def straight(
+        cls,
+        lanes: int,
+        lane_width_m: float = 4.0,
+        length_m: float = 10_000.0,
+        start_x_m: float = 0.0,
+    ) -> RoadGeometry:
+        """Lanes centred at y = 0, -w, -2w, ..., continuous edge lines and striped lines
+        between lanes (the layout highway-env builds)."""
+        if lanes < 1 or not lane_width_m > 0 or not length_m > 0:
+            raise InputError("road: need lanes >= 1, lane_width_m > 0 and length_m > 0")
+        centres = -lane_width_m * np.arange(lanes)
+        bounds = lane_width_m / 2 - lane_width_m * np.arange(lanes + 1)
+        types = tuple("continuous" if i in (0, lanes) else "striped" for i in range(lanes + 1))
+        return cls(centres, lane_width_m, bounds, types, start_x_m, length_m)
+
     @property
     def lanes_count(self) -> int:
         return len(self.lane_center_y_m)

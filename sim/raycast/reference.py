@@ -19,8 +19,6 @@ Conventions shared by all backends:
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from adathresh.types import InputError, frozen_array
@@ -246,23 +244,13 @@ def cast_rays(
     return best_t, best_tag
 
 
-@functools.lru_cache(maxsize=16)
-def _cached_directions(elevation: bytes, offset: bytes, n_azimuth: int) -> np.ndarray:
-    sensor = SensorModel("", np.frombuffer(elevation), np.frombuffer(offset), n_azimuth)
-    dirs = np.ascontiguousarray(sensor.ray_directions())
-    dirs.setflags(write=False)
-    return dirs
-
-
 def sweep_directions(sensor: SensorModel) -> np.ndarray:
-    """``sensor.ray_directions()``, shape (B, A, 3), cached per sensor geometry (read-only).
+    """``sensor.ray_directions()``, shape (B, A, 3), read-only and computed once per sensor.
 
     Every backend casts exactly these directions, so that they can agree to
-    the last bit; the cache keeps the trigonometry out of each sweep.
+    the last bit.
     """
-    return _cached_directions(
-        sensor.elevation_deg.tobytes(), sensor.azimuth_offset_deg.tobytes(), sensor.n_azimuth
-    )
+    return sensor.ray_directions()
 
 
 def cast_sweep(

@@ -5,24 +5,24 @@ from adathresh.types import InputError
 from sim.scan import Source
 from sim.scene import (
     GROUND_TAG,
-    RoadLayout,
     SceneConfig,
     VehicleBox,
     assemble,
     build_static,
 )
+from sim.traffic import RoadGeometry
 
 
 def test_straight_road_layout():
-    road = RoadLayout.straight(3, 4.0)
-    assert road.lane_center_y_m == (0.0, -4.0, -8.0)
-    assert road.boundary_y_m == (2.0, -2.0, -6.0, -10.0)
-    assert road.boundary_striped == (False, True, True, False)
-    assert road.edges_y_m == (-10.0, 2.0)
+    road = RoadGeometry.straight(3, 4.0)
+    assert road.lane_center_y_m.tolist() == [0.0, -4.0, -8.0]
+    assert road.boundary_y_m.tolist() == [2.0, -2.0, -6.0, -10.0]
+    assert road.boundary_line_types == ("continuous", "striped", "striped", "continuous")
+    assert (road.y_min_m, road.y_max_m) == (-10.0, 2.0)
 
 
 def test_ground_reflectivity_markings_asphalt_shoulder():
-    road = RoadLayout.straight(2, 4.0)
+    road = RoadGeometry.straight(2, 4.0)
     scene = assemble(build_static(road), [])
     cfg = scene.config
     x = np.array([1.0, 1.0, 6.0, 1.0, 1.0])
@@ -40,7 +40,7 @@ def test_ground_reflectivity_markings_asphalt_shoulder():
 
 
 def test_assemble_tags_map_to_objects_and_sources():
-    road = RoadLayout.straight(2, 4.0, length_m=1000)
+    road = RoadGeometry.straight(2, 4.0, length_m=1000)
     static = build_static(road, SceneConfig(pole_spacing_m=100))
     cars = [
         VehicleBox(7, 30.0, 0.0, 0.1, 4.5, 1.8, 1.5, 0.4),
@@ -67,4 +67,4 @@ def test_bad_config():
     with pytest.raises(InputError, match="asphalt_reflectivity"):
         SceneConfig(asphalt_reflectivity=0)
     with pytest.raises(InputError, match="lanes"):
-        RoadLayout.straight(0)
+        RoadGeometry.straight(0)

@@ -1,0 +1,139 @@
+"""Seeing a scene through a sensor: raycast, intensity, detection limit, range noise.
+
+For every ray the raycaster gives the first surface hit. A hit becomes a
+return when it lies within the sensor's range limits and is bright enough:
+the received power of a diffuse target is proportional to
+``reflectivity * cos(incidence) / R**2`` and must reach that of a target of
+reflectivity ``min_reflectivity`` at normal incidence at the rated maximum
+range (LISA's detection model, Kilic et al. 2021, with the reference
+reflectivity as a documented assumption). So dark cars and grazing road
+surface fade out before the rated range, as on real sensors. The reported
+intensity is ``reflectivity * cos(incidence)`` times the sensor's optional
+range falloff, in [0, 1]; the range gets Gaussian noise of the sensor's
+accuracy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.lidar import Rig, SensorModel
+from sim.raycast import cast_sweep, surface_normals
+from sim.scan import PointCloud, RangeImage, Source
+from sim.scene import GROUND_TAG, Scene
+
+MIN_REFLECTIVITY = 0.1
+"""Reflectivity just detectable at normal incidence at the rated maximum range."""
+
+
+def pose_2d(x_m: float, y_m: float, yaw_rad: float, z_m: float = 0.0) -> np.ndarray:
+    """4x4 transform of a frame at (x, y, z) turned by yaw about z."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    pose = np.eye(4)
+    pose[:2, :2] = [[c, -s], [s, c]]
+    pose[:3, 3] = (x_m, y_m, z_m)
+    return pose
+
+
+def render_sweep(
+    scene: Scene,
+    sensor: SensorModel,
+    sensor_to_world: np.ndarray,
+    rng: np.random.Generator,
+    sensor_to_vehicle: np.ndarray | None = None,
+    sensor_id: int = 0,
+    time_s: float = 0.0,
+    backend: str = "auto",
+) -> RangeImage:
+    """One sweep of ``sensor`` at ``sensor_to_world`` (a level 4x4 pose).
+
+    Parameters
+    ----------
+    scene : Scene
+    sensor : SensorModel
+    sensor_to_world : ndarray, shape (4, 4)
+    rng : numpy.random.Generator
+        Draws the range noise.
+    sensor_to_vehicle : ndarray, shape (4, 4), optional
+        Stored in the range image so that points land in the vehicle frame
+        (default: the identity, points in the sensor frame).
+    sensor_id : int
+    time_s : float
+    backend : str
+        Raycasting backend (see :func:`sim.raycast.cast_sweep`).
+    """
+    world_to_sensor = np.linalg.inv(sensor_to_world)
+    prims = scene.primitives.transformed(world_to_sensor)
+    range_m, tag = cast_sweep(prims, sensor, backend=backend)
+
+    # Work on the hit rays only, as flat arrays.
+    idx = np.flatnonzero(np.isfinite(range_m))
+    r, t = range_m.ravel()[idx], tag.ravel()[idx]
+    # The carrying vehicle's body (source NONE) occludes without returning.
+    valid = (scene.tag_source[t] != Source.NONE) & (r >= sensor.min_range_m)
+    valid &= r <= sensor.max_range_m
+    idx, r, t = idx[valid], r[valid], t[valid]
+    d = sensor.ray_directions().reshape(-1, 3)[idx]
+    points = d * r[:, None]
+
+    on_ground = t == GROUND_TAG
+    cos_inc = np.abs(d[:, 2])  # the ground's normal is +z
+    rho = scene.tag_reflectivity[t]
+    if on_ground.any():
+        world_xy = points[on_ground] @ sensor_to_world[:2, :3].T + sensor_to_world[:2, 3]
+        rho[on_ground] = scene.ground_reflectivity(world_xy[:, 0], world_xy[:, 1])
+    other = ~on_ground
+    if other.any():
+        normals = surface_normals(prims, t[other], points[other])
+        cos_inc[other] = np.abs(np.einsum("ij,ij->i", normals, d[other]))
+    signal = rho * cos_inc
+    detected = signal >= MIN_REFLECTIVITY * (r / sensor.max_range_m) ** 2
+    idx, r, t, signal = idx[detected], r[detected], t[detected], signal[detected]
+    if sensor.intensity_falloff:
+        signal = signal * np.minimum(1.0, r**-sensor.intensity_falloff)
+    if sensor.range_noise_m:
+        r = np.maximum(r + rng.normal(0.0, sensor.range_noise_m, r.shape), 1e-3)
+
+    n = range_m.size
+    out_range = np.full(n, np.inf, np.float32)
+    out_range[idx] = r
+    intensity = np.zeros(n, np.float32)
+    intensity[idx] = np.clip(signal, 0.0, 1.0)
+    source = np.zeros(n, np.uint8)
+    source[idx] = scene.tag_source[t]
+    object_id = np.full(n, -1, np.int32)
+    object_id[idx] = scene.tag_object_id[t]
+    shape = range_m.shape
+    return RangeImage(
+        out_range.reshape(shape),
+        intensity.reshape(shape),
+        source.reshape(shape),
+        object_id.reshape(shape),
+        sensor.elevation_deg,
+        sensor.ray_azimuth_deg(),
+        np.eye(4) if sensor_to_vehicle is None else sensor_to_vehicle,
+        time_s,
+        sensor_id,
+    )
+
+
+def render_rig(
+    scene: Scene,
+    rig: Rig,
+    vehicle_to_world: np.ndarray,
+    rngs: list[np.random.Generator],
+    time_s: float = 0.0,
+    backend: str = "auto",
+) -> list[RangeImage]:
+    """One sweep of every sensor of ``rig``; points of each land in the vehicle frame."""
+    if len(rngs) != len(rig.sensors):
+        raise ValueError("render_rig: one random generator per sensor is needed")
+    return [
+        render_sweep(scene, sensor, vehicle_to_world @ pose, rng, pose, i, time_s, backend)
+        for i, (sensor, pose, rng) in enumerate(zip(rig.sensors, rig.poses, rngs, strict=True))
+    ]
+
+
+def merged_cloud(images: list[RangeImage]) -> PointCloud:
+    """The returns of several sweeps as one cloud in the vehicle frame."""
+    return PointCloud.merge([image.to_points() for image in images])
