@@ -28,6 +28,12 @@ Per class, difficulty and metric:
 
 Overlaps are exact and in float64 (the Python port's GPU rotated IoU works in
 float32, which can flip a borderline ``> 0.7``; the C++ devkit uses double).
+AOS is switched off when any detection has alpha = -10 (the C++ rule; the
+Python port looks at the first detection only), and a threshold at which
+there is neither a true nor a false positive gets precision 0 (the Python
+port's 0/0 makes the AP NaN there). Cross-checked against the Python port
+(OpenPCDet's ``kitti_object_eval_python`` with an exact float64 rotated IoU)
+on ten synthetic datasets of up to 4,000 frames: every AP agreed to 5e-14.
 The loops over frames and thresholds are vectorised: frames are grouped by
 their number of relevant boxes and processed as padded arrays, one
 ground-truth index at a time.
@@ -99,20 +105,27 @@ def _prepare(gt_frames: Sequence[KittiObjects], det_frames: Sequence[KittiObject
     gt_frame = np.repeat(np.arange(n), [len(g) for g in gt_frames])
     det_frame = np.repeat(np.arange(n), [len(d) for d in det_frames])
     # DontCare rows carry no 3D box: they only mask detections (2D metric).
-    # Detections labelled DontCare are not evaluated.
     is_dc = gt_all.type == "DontCare"
     dontcare, dc_frame = gt_all.subset(is_dc), gt_frame[is_dc]
     gt_all, gt_frame = gt_all.subset(~is_dc), gt_frame[~is_dc]
-    det_keep = det_all.type != "DontCare"
-    det_all, det_frame = det_all.subset(det_keep), det_frame[det_keep]
 
     pair_det, pair_gt, det_first, gt_start = _pairs_in_frames(det_frame, gt_frame, n)
-    gt_boxes, det_boxes = objects_to_boxes(gt_all), objects_to_boxes(det_all)
-    overlap = {
-        "bbox": pair_image_overlap(det_all.bbox, gt_all.bbox, pair_det, pair_gt),
-        "bev": pair_iou(det_boxes, gt_boxes, pair_det, pair_gt, "bev"),
-        "3d": pair_iou(det_boxes, gt_boxes, pair_det, pair_gt, "3d"),
-    }
+    gt_boxes = objects_to_boxes(gt_all)
+    # A detection labelled DontCare has no 3D box either: it overlaps nothing in
+    # BEV/3D, but like any other class it can absorb a ground-truth box in 2D
+    # when it is too small for the difficulty, as in the devkit.
+    det_3d = np.flatnonzero(det_all.type != "DontCare")
+    det_boxes = objects_to_boxes(det_all.subset(det_3d))
+    box_index = np.full(len(det_all), -1)
+    box_index[det_3d] = np.arange(len(det_3d))
+    with_box = box_index[pair_det] >= 0
+    overlap = {"bbox": pair_image_overlap(det_all.bbox, gt_all.bbox, pair_det, pair_gt)}
+    for metric in ("bev", "3d"):
+        values = np.zeros(len(pair_det))
+        values[with_box] = pair_iou(
+            det_boxes, gt_boxes, box_index[pair_det[with_box]], pair_gt[with_box], metric
+        )
+        overlap[metric] = values
     dc_det, dc_idx, _, _ = _pairs_in_frames(det_frame, dc_frame, n)
     cover = np.zeros(len(det_all))
     np.maximum.at(

@@ -80,6 +80,19 @@ def test_dontcare_van_and_difficulty_rules():
     assert result["3d"]["R40"]["moderate"] == pytest.approx(100 * (2 / 3) / 40)
 
 
+def test_small_dontcare_detection_absorbs_ground_truth_as_in_the_devkit():
+    # Found by cross-checking with the devkit's Python port: a detection labelled
+    # DontCare that is too small for the difficulty is an "ignored" detection and
+    # takes the ground-truth box when score thresholds are collected.
+    gt = frame(car(0, 10, h_px=30), False)
+    det = frame(
+        car(0, 10, h_px=30, score=0.5) + car(0, 10, h_px=24, score=0.9, cls="DontCare"), True
+    )
+    result = evaluate_ap([gt], [det], ["Car"])["Car"]
+    assert result["bbox"]["R11"]["moderate"] == 0.0
+    assert result["3d"]["R11"]["moderate"] == pytest.approx(100 / 11)  # no 3D box: no overlap
+
+
 def test_score_thresholds_follow_recall_steps():
     assert score_thresholds([0.9, 0.7], 2).tolist() == [0.9, 0.7]
     t = score_thresholds(np.linspace(1, 0.01, 100), 100)
