@@ -33,11 +33,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from adathresh.atomic import write_json_atomic
 from adathresh.thresholds import (
     PAPER,
     BinnedThreshold,
@@ -192,21 +192,6 @@ def from_document(doc, source: str = "parameters") -> ThresholdModel:
         return model_from_dict(doc["model"])
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
-
-
-def write_json_atomic(path: str | os.PathLike, doc) -> None:
-    """Write ``doc`` as JSON so that ``path`` is either complete or untouched."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save_model(

@@ -221,6 +221,76 @@ def cmd_demo(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------- simulation
+def _scenario_params(pairs: list[str]) -> tuple:
+    from adathresh.types import InputError
+
+    out = []
+    for text in pairs or []:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise InputError(f"--param: expected KEY=VALUE, got {text!r}")
+        try:
+            out.append((key, float(value)))
+        except ValueError:
+            out.append((key, value))
+    return tuple(out)
+
+
+def cmd_scan(args) -> int:
+    from scenarios.scan import ScanSpec, scan_dataset
+    from sim.traffic import TrafficConfig
+
+    spec = ScanSpec(
+        scenario=args.scenario,
+        scenario_params=_scenario_params(args.param),
+        rig=args.rig,
+        frames=args.frames,
+        seed=args.seed,
+        weather=args.weather,
+        traffic=TrafficConfig(lanes_count=args.lanes, vehicles_count=args.vehicles),
+    )
+    summary = scan_dataset(spec, args.output, args.fov, args.force, _progress(args, "simulating"))
+    sources = ", ".join(f"{k} {v}" for k, v in sorted(summary["sources"].items()))
+    print(
+        f"wrote {summary['frames']} frames, {summary['points']} points ({sources}), "
+        f"{summary['labelled']} labels -> {args.output}"
+    )
+    return 0
+
+
+def cmd_view(args) -> int:
+    from scenarios.view import view_frame
+
+    path = view_frame(args.dataset, args.frame, args.output, args.extent_m)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_replay_kitti(args) -> int:
+    from scenarios.replay import replay_dataset
+
+    summary = replay_dataset(
+        args.kitti, args.sensor, args.output, args.seed, args.force, _progress(args, "replaying")
+    )
+    print(
+        f"replayed {summary['frames']} frames with {args.sensor} "
+        f"({summary['points']} points) -> {args.output}"
+    )
+    return 0
+
+
+def cmd_density(args) -> int:
+    from scenarios.replay import density_table, format_density
+
+    rows = density_table(args.kitti, args.sim)
+    if args.json:
+        _emit_json({"objects": rows})
+    else:
+        print(format_density(rows))
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """Usage errors as one line on stderr (status 2), like every other user error."""
 
@@ -370,6 +440,63 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bins", type=_floats, default=_floats(DEFAULT_BINS), metavar="EDGES")
     p.add_argument("--calib", type=_existing_dir, metavar="DIR")
     p.add_argument("-o", "--output", required=True, metavar="CURVE.png")
+
+    p = add("scan", cmd_scan, "simulate traffic and LiDAR and write a KITTI-format dataset")
+    from_traffic = "empty-road, highway-traffic, stopped-car, slow-lead, cut-in"
+    p.add_argument("--scenario", default="highway-traffic", help=f"one of {from_traffic}")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="KEY=VALUE",
+        help="scenario parameter, e.g. distance_m=60 (repeatable)",
+    )
+    p.add_argument("--rig", default="car_1x32", help="car_1x32 (default), van_4x32, bus_6x32")
+    p.add_argument("--frames", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--weather",
+        default="clear",
+        metavar="SPEC",
+        help="weather spec, e.g. fog:visibility_m=50 (default clear)",
+    )
+    p.add_argument(
+        "--fov",
+        choices=("front", "360"),
+        default="front",
+        help="label objects in the front camera's view (KITTI's rule) or all around",
+    )
+    p.add_argument("--lanes", type=int, default=3)
+    p.add_argument("--vehicles", type=int, default=20, help="other vehicles (random traffic)")
+    p.add_argument("--force", action="store_true", help="replace a non-empty OUTDIR")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR")
+
+    p = add("view", cmd_view, "bird's-eye PNG of a frame: points by source, ground-truth boxes")
+    p.add_argument("dataset", type=_existing_dir, metavar="DIR")
+    p.add_argument("--frame", default="000000")
+    p.add_argument("--extent-m", type=float, default=60.0, help="half width of the view")
+    p.add_argument("-o", "--output", required=True, metavar="VIEW.png")
+
+    p = add(
+        "replay-kitti",
+        cmd_replay_kitti,
+        "rebuild labelled KITTI frames as synthetic scenes and raycast them",
+    )
+    p.add_argument(
+        "--kitti",
+        type=_existing_dir,
+        required=True,
+        metavar="DIR",
+        help="KITTI root with label_2/ and calib/",
+    )
+    p.add_argument("--sensor", default="hdl64e", help="hdl64e (default), hdl32e, vlp32c")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--force", action="store_true")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR")
+
+    p = add("density", cmd_density, "points per labelled object: real KITTI vs simulated")
+    p.add_argument("--kitti", type=_existing_dir, required=True, metavar="DIR")
+    p.add_argument("--sim", type=_existing_dir, required=True, metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = add("demo", cmd_demo, "the built-in default job: fit and compare thresholds end to end")
     p.add_argument("-o", "--output", default="out/demo", metavar="DIR")

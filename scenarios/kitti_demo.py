@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adathresh.atomic import write_json_atomic
 from adathresh.fit import Objective, PreselectRule, bin_statistics, fit_paper, fit_to_ground_truth
 from adathresh.kitti.dataset import (
     evaluate,
@@ -20,7 +21,7 @@ from adathresh.kitti.dataset import (
     load_labelled_set,
     match_table,
 )
-from adathresh.params import save_model, write_json_atomic
+from adathresh.params import save_model
 from adathresh.plots import plot_threshold_curves
 from adathresh.synthetic import SyntheticConfig, generate, write_dataset
 from adathresh.thresholds import PAPER, ConstantThreshold

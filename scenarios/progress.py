@@ -23,9 +23,10 @@ class ProgressBar:
         self.stream = stream or sys.stderr
         self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
 
-    def __call__(self, items: Iterable) -> Iterator:
-        items = list(items) if not hasattr(items, "__len__") else items
-        total = len(items)  # type: ignore[arg-type]
+    def __call__(self, items: Iterable, total: int | None = None) -> Iterator:
+        """Yield ``items`` lazily; ``total`` defaults to ``len(items)``."""
+        if total is None:
+            total = len(items)  # type: ignore[arg-type]
         last = 0.0
         for i, item in enumerate(items, start=1):
             yield item

@@ -126,17 +126,22 @@ def write_frame(
     root: str | os.PathLike,
     frame_id: str,
     cloud: PointCloud,
-    labels: KittiObjects,
-    calib: Calibration = KITTI_CALIB_2011_09_26,
+    labels: KittiObjects | str,
+    calib: Calibration | str = KITTI_CALIB_2011_09_26,
 ) -> None:
-    """Write one frame; ``cloud`` must already be in the export frame."""
+    """Write one frame; ``cloud`` must already be in the export frame.
+
+    ``labels`` and ``calib`` may be given as file text, written verbatim.
+    """
     root = Path(root)
     for sub in ("velodyne", "label_2", "calib", "points"):
         (root / sub).mkdir(parents=True, exist_ok=True)
     scan = np.column_stack([cloud.xyz_m, cloud.intensity]).astype(np.float32)
     write_velodyne(root / "velodyne" / f"{frame_id}.bin", scan)
-    (root / "label_2" / f"{frame_id}.txt").write_text(format_labels(labels))
-    (root / "calib" / f"{frame_id}.txt").write_text(calib.to_text())
+    label_text = labels if isinstance(labels, str) else format_labels(labels)
+    (root / "label_2" / f"{frame_id}.txt").write_text(label_text)
+    calib_text = calib if isinstance(calib, str) else calib.to_text()
+    (root / "calib" / f"{frame_id}.txt").write_text(calib_text)
     np.savez_compressed(
         root / "points" / f"{frame_id}.npz",
         xyz_m=cloud.xyz_m,

@@ -303,12 +303,12 @@ def sensor_preset(name: str) -> SensorModel:
         raise InputError(f"sensor: unknown preset {name!r}; valid: {', '.join(SENSORS)}") from None
 
 
-def mount_pose(x: float, y: float, z: float, yaw_deg: float = 0.0) -> np.ndarray:
-    """4x4 sensor-to-vehicle transform of a level sensor at (x, y, z) turned by yaw."""
-    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+def level_pose(x_m: float, y_m: float, z_m: float = 0.0, yaw_rad: float = 0.0) -> np.ndarray:
+    """4x4 transform of a level frame at (x, y, z) turned by ``yaw_rad`` about z."""
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
     pose = np.eye(4)
     pose[:2, :2] = [[c, -s], [s, c]]
-    pose[:3, 3] = (x, y, z)
+    pose[:3, 3] = (x_m, y_m, z_m)
     return pose
 
 
@@ -348,12 +348,24 @@ class Rig:
         object.__setattr__(self, "sensors", tuple(self.sensors))
         object.__setattr__(self, "poses", poses)
 
+    @property
+    def export_to_vehicle(self) -> np.ndarray:
+        """4x4 pose of the rig's virtual sensor, which stands in for KITTI's Velodyne frame.
+
+        At the mean horizontal position of the sensors and the height of the
+        highest one, facing forward: for a single sensor, that sensor's own
+        position.
+        """
+        positions = np.array([p[:3, 3] for p in self.poses])
+        x, y = positions[:, :2].mean(axis=0)
+        return level_pose(x, y, positions[:, 2].max())
+
 
 def _rig(name, sensor, mounts, length, width, height, reference_x):
     return Rig(
         name,
         tuple(sensor() for _ in mounts),
-        tuple(mount_pose(*m) for m in mounts),
+        tuple(level_pose(x, y, z, np.radians(yaw)) for x, y, z, yaw in mounts),
         length,
         width,
         height,

@@ -16,10 +16,10 @@ import numpy as np
 
 from adathresh.kitti.io import Calibration, KittiObjects, objects_to_boxes
 from adathresh.types import Boxes3D
+from sim.lidar import level_pose
 from sim.raycast.primitives import Primitives
 from sim.scan import Source
 from sim.scene import GROUND_TAG, Scene, SceneConfig
-from sim.sweep import pose_2d
 from sim.traffic import RoadGeometry
 
 KITTI_SENSOR_HEIGHT_M = 1.73
@@ -96,7 +96,7 @@ def replay_scene(
         _OPEN_GROUND,
         SceneConfig(),
     )
-    return ReplayScene(scene, pose_2d(0.0, 0.0, 0.0, sensor_height_m), boxes, keep)
+    return ReplayScene(scene, level_pose(0.0, 0.0, sensor_height_m, 0.0), boxes, keep)
 
 
 def density_rows(

@@ -19,7 +19,7 @@ typical values, not measurements of a particular road.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -224,3 +224,23 @@ def assemble(
 def _box(v: VehicleBox):
     half = (v.length_m / 2, v.width_m / 2, v.height_m / 2)
     return (v.x_m, v.y_m, v.height_m / 2), half, v.yaw_rad
+
+
+def isolate(scene: Scene, object_id: int) -> Scene:
+    """The scene with only the primitives of one object (no ground), tags unchanged."""
+    p = scene.primitives
+    keep_box = scene.tag_object_id[p.box_tag] == object_id
+    keep_cyl = scene.tag_object_id[p.cyl_tag] == object_id
+    prims = Primitives(
+        None,
+        p.ground_tag,
+        p.box_center[keep_box],
+        p.box_half[keep_box],
+        p.box_yaw[keep_box],
+        p.box_tag[keep_box],
+        p.cyl_center[keep_cyl],
+        p.cyl_z[keep_cyl],
+        p.cyl_radius[keep_cyl],
+        p.cyl_tag[keep_cyl],
+    )
+    return replace(scene, primitives=prims)

@@ -20,19 +20,52 @@ import numpy as np
 from sim.lidar import Rig, SensorModel
 from sim.raycast import cast_sweep, surface_normals
 from sim.scan import PointCloud, RangeImage, Source
-from sim.scene import GROUND_TAG, Scene
+from sim.scene import GROUND_TAG, Scene, isolate
 
 MIN_REFLECTIVITY = 0.1
 """Reflectivity just detectable at normal incidence at the rated maximum range."""
 
 
-def pose_2d(x_m: float, y_m: float, yaw_rad: float, z_m: float = 0.0) -> np.ndarray:
-    """4x4 transform of a frame at (x, y, z) turned by yaw about z."""
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    pose = np.eye(4)
-    pose[:2, :2] = [[c, -s], [s, c]]
-    pose[:3, 3] = (x_m, y_m, z_m)
-    return pose
+def detected_returns(
+    scene: Scene, sensor: SensorModel, sensor_to_world: np.ndarray, backend: str = "auto"
+):
+    """The noiseless returns of one sweep (the deterministic part of :func:`render_sweep`).
+
+    Returns
+    -------
+    ray : ndarray of int, shape (k,)
+        Flat index of each returning ray in the (B, A) grid.
+    range_m, signal : ndarray, shape (k,)
+        True range and reflectivity x cos(incidence).
+    tag : ndarray of int32, shape (k,)
+    """
+    world_to_sensor = np.linalg.inv(sensor_to_world)
+    prims = scene.primitives.transformed(world_to_sensor)
+    range_m, tag = cast_sweep(prims, sensor, backend=backend)
+
+    # Work on the hit rays only, as flat arrays.
+    idx = np.flatnonzero(np.isfinite(range_m))
+    r, t = range_m.ravel()[idx], tag.ravel()[idx]
+    # The carrying vehicle's body (source NONE) occludes without returning.
+    valid = (scene.tag_source[t] != Source.NONE) & (r >= sensor.min_range_m)
+    valid &= r <= sensor.max_range_m
+    idx, r, t = idx[valid], r[valid], t[valid]
+    d = sensor.ray_directions().reshape(-1, 3)[idx]
+    points = d * r[:, None]
+
+    on_ground = t == GROUND_TAG
+    cos_inc = np.abs(d[:, 2])  # the ground's normal is +z
+    rho = scene.tag_reflectivity[t]
+    if on_ground.any():
+        world_xy = points[on_ground] @ sensor_to_world[:2, :3].T + sensor_to_world[:2, 3]
+        rho[on_ground] = scene.ground_reflectivity(world_xy[:, 0], world_xy[:, 1])
+    other = ~on_ground
+    if other.any():
+        normals = surface_normals(prims, t[other], points[other])
+        cos_inc[other] = np.abs(np.einsum("ij,ij->i", normals, d[other]))
+    signal = rho * cos_inc
+    detected = signal >= MIN_REFLECTIVITY * (r / sensor.max_range_m) ** 2
+    return idx[detected], r[detected], signal[detected], t[detected]
 
 
 def render_sweep(
@@ -62,39 +95,13 @@ def render_sweep(
     backend : str
         Raycasting backend (see :func:`sim.raycast.cast_sweep`).
     """
-    world_to_sensor = np.linalg.inv(sensor_to_world)
-    prims = scene.primitives.transformed(world_to_sensor)
-    range_m, tag = cast_sweep(prims, sensor, backend=backend)
-
-    # Work on the hit rays only, as flat arrays.
-    idx = np.flatnonzero(np.isfinite(range_m))
-    r, t = range_m.ravel()[idx], tag.ravel()[idx]
-    # The carrying vehicle's body (source NONE) occludes without returning.
-    valid = (scene.tag_source[t] != Source.NONE) & (r >= sensor.min_range_m)
-    valid &= r <= sensor.max_range_m
-    idx, r, t = idx[valid], r[valid], t[valid]
-    d = sensor.ray_directions().reshape(-1, 3)[idx]
-    points = d * r[:, None]
-
-    on_ground = t == GROUND_TAG
-    cos_inc = np.abs(d[:, 2])  # the ground's normal is +z
-    rho = scene.tag_reflectivity[t]
-    if on_ground.any():
-        world_xy = points[on_ground] @ sensor_to_world[:2, :3].T + sensor_to_world[:2, 3]
-        rho[on_ground] = scene.ground_reflectivity(world_xy[:, 0], world_xy[:, 1])
-    other = ~on_ground
-    if other.any():
-        normals = surface_normals(prims, t[other], points[other])
-        cos_inc[other] = np.abs(np.einsum("ij,ij->i", normals, d[other]))
-    signal = rho * cos_inc
-    detected = signal >= MIN_REFLECTIVITY * (r / sensor.max_range_m) ** 2
-    idx, r, t, signal = idx[detected], r[detected], t[detected], signal[detected]
+    idx, r, signal, t = detected_returns(scene, sensor, sensor_to_world, backend)
     if sensor.intensity_falloff:
         signal = signal * np.minimum(1.0, r**-sensor.intensity_falloff)
     if sensor.range_noise_m:
         r = np.maximum(r + rng.normal(0.0, sensor.range_noise_m, r.shape), 1e-3)
 
-    n = range_m.size
+    n = sensor.n_rays
     out_range = np.full(n, np.inf, np.float32)
     out_range[idx] = r
     intensity = np.zeros(n, np.float32)
@@ -103,7 +110,7 @@ def render_sweep(
     source[idx] = scene.tag_source[t]
     object_id = np.full(n, -1, np.int32)
     object_id[idx] = scene.tag_object_id[t]
-    shape = range_m.shape
+    shape = (sensor.n_beams, sensor.n_azimuth)
     return RangeImage(
         out_range.reshape(shape),
         intensity.reshape(shape),
@@ -137,3 +144,38 @@ def render_rig(
 def merged_cloud(images: list[RangeImage]) -> PointCloud:
     """The returns of several sweeps as one cloud in the vehicle frame."""
     return PointCloud.merge([image.to_points() for image in images])
+
+
+def visible_fraction(
+    scene: Scene,
+    rig: Rig,
+    vehicle_to_world: np.ndarray,
+    object_ids,
+    returns: dict[int, int],
+    backend: str = "auto",
+) -> np.ndarray:
+    """Per object, its returns over the returns it would give with nothing in the way.
+
+    Parameters
+    ----------
+    scene : Scene
+    rig : Rig
+    vehicle_to_world : ndarray, shape (4, 4)
+    object_ids : sequence of int
+    returns : dict of object id -> int
+        Returns each object actually gave (all sensors).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        In [0, 1]; 0 for objects that no ray reaches even unoccluded.
+    """
+    out = np.zeros(len(object_ids))
+    for i, oid in enumerate(object_ids):
+        alone = isolate(scene, oid)
+        free = sum(
+            len(detected_returns(alone, s, vehicle_to_world @ p, backend)[0])
+            for s, p in zip(rig.sensors, rig.poses, strict=True)
+        )
+        out[i] = min(1.0, returns.get(oid, 0) / free) if free else 0.0
+    return out

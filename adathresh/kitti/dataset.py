@@ -7,15 +7,13 @@ plane, sqrt(x**2 + z**2) of the box centre; :func:`distance_frame` says which.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from adathresh.atomic import write_tree_atomic
 from adathresh.filter import DistanceMode, box_distance_m, keep_mask
 from adathresh.kitti.eval import evaluate_ap
 from adathresh.kitti.io import (
@@ -151,27 +149,6 @@ def filter_objects(
     return objects.subset(keep_mask(model, objects.score, d, objects.type))
 
 
-def _write_tree_atomic(out_dir: Path, write: Callable[[Path], None], force: bool) -> None:
-    """Run ``write(tmp)`` into a fresh sibling directory, then move it to ``out_dir``."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not force and (not out_dir.is_dir() or any(out_dir.iterdir())):
-        raise InputError(f"{out_dir}: exists and is not empty (use --force to replace it)")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.tmp-"))
-    try:
-        write(tmp)
-        if out_dir.exists():
-            old = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.old-"))
-            os.replace(out_dir, old / "x")
-            os.replace(tmp, out_dir)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def apply_directory(
     det_dir,
     model: ThresholdModel,
@@ -202,7 +179,7 @@ def apply_directory(
         for fid, obj in kept.items():
             (tmp / f"{fid}.txt").write_text("".join(line + "\n" for line in obj.lines))
 
-    _write_tree_atomic(Path(out_dir), write, force)
+    write_tree_atomic(Path(out_dir), write, force)
     return {
         "n_frames": len(dets.ids),
         "n_in": sum(len(f) for f in dets.det.values()),

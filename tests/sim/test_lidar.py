@@ -7,7 +7,7 @@ from sim.lidar import (
     SensorModel,
     hdl32e,
     hdl64e,
-    mount_pose,
+    level_pose,
     rig_preset,
     sensor_preset,
     vlp32c,
@@ -80,7 +80,7 @@ def test_bad_input():
         SensorModel("x", [0.0], [0.0], n_azimuth=0)
     with pytest.raises(InputError, match="elevation_deg"):
         SensorModel("x", [95.0], [0.0], n_azimuth=10)
-    tilted = mount_pose(0, 0, 2)
+    tilted = level_pose(0, 0, 2)
     tilted[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
     with pytest.raises(InputError, match="level"):
         from sim.lidar import Rig

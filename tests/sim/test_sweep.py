@@ -5,10 +5,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.lidar import bus_6x32, car_1x32, hdl32e
+from sim.lidar import bus_6x32, car_1x32, hdl32e, level_pose
 from sim.scan import Source
 from sim.scene import SceneConfig, VehicleBox, assemble, build_static
-from sim.sweep import MIN_REFLECTIVITY, merged_cloud, pose_2d, render_rig, render_sweep
+from sim.sweep import MIN_REFLECTIVITY, merged_cloud, render_rig, render_sweep
 from sim.traffic import RoadGeometry
 
 NOISELESS = replace(hdl32e(), range_noise_m=0.0)
@@ -26,7 +26,9 @@ def _scene(vehicles=(), ego=None, lanes=3):
 
 def test_ground_ranges_and_intensities_follow_closed_forms():
     h = 1.9
-    image = render_sweep(_scene(), NOISELESS, pose_2d(500.0, 0.0, 0.0, h), np.random.default_rng(0))
+    image = render_sweep(
+        _scene(), NOISELESS, level_pose(500.0, 0.0, h, 0.0), np.random.default_rng(0)
+    )
     el = np.radians(NOISELESS.elevation_deg)
     down = el < 0
     expected = h / np.sin(-el[down])
@@ -49,7 +51,7 @@ def test_ground_ranges_and_intensities_follow_closed_forms():
 def test_vehicle_face_range_and_dark_cars_fade():
     car = VehicleBox(5, 520.0 + 2.25, 0.0, 0.0, 4.5, 1.8, 1.5, 0.5)  # rear face at 20 m
     image = render_sweep(
-        _scene([car]), NOISELESS, pose_2d(500.0, 0.0, 0.0, 1.0), np.random.default_rng(0)
+        _scene([car]), NOISELESS, level_pose(500.0, 0.0, 1.0, 0.0), np.random.default_rng(0)
     )
     col = np.argmin(np.abs(NOISELESS.column_azimuth_deg()))
     beam = int(np.flatnonzero(NOISELESS.elevation_deg == 0.0)[0])
@@ -59,7 +61,7 @@ def test_vehicle_face_range_and_dark_cars_fade():
     # a black car (reflectivity 0.05) at 90 m is below the detection limit at normal incidence
     far = VehicleBox(6, 590.0 + 2.25, 0.0, 0.0, 4.5, 1.8, 1.5, 0.05)
     image = render_sweep(
-        _scene([far]), NOISELESS, pose_2d(500.0, 0.0, 0.0, 1.0), np.random.default_rng(0)
+        _scene([far]), NOISELESS, level_pose(500.0, 0.0, 1.0, 0.0), np.random.default_rng(0)
     )
     assert not np.any(image.object_id == 6)
     assert 0.05 / 90**2 < MIN_REFLECTIVITY / 100**2
@@ -68,7 +70,7 @@ def test_vehicle_face_range_and_dark_cars_fade():
 def test_ego_body_occludes_without_returns_and_points_land_in_vehicle_frame():
     rig = car_1x32()
     ego = VehicleBox(0, 500.0, 0.0, 0.0, 4.5, 1.8, 1.5, 0.5)
-    vehicle_to_world = pose_2d(500.0 + rig.reference_x_m, 0.0, 0.0)
+    vehicle_to_world = level_pose(500.0 + rig.reference_x_m, 0.0, 0.0, 0.0)
     images = render_rig(_scene(ego=ego), rig, vehicle_to_world, [np.random.default_rng(0)])
     assert not np.any(images[0].object_id == 0)
     cloud = merged_cloud(images)
@@ -83,7 +85,7 @@ def test_ego_body_occludes_without_returns_and_points_land_in_vehicle_frame():
 def test_rig_merges_every_sensor_and_is_deterministic():
     rig = bus_6x32()
     scene = _scene([VehicleBox(1, 530.0, -4.0, 0.0, 4.5, 1.8, 1.5, 0.5)])
-    pose = pose_2d(500.0, 0.0, 0.0)
+    pose = level_pose(500.0, 0.0, 0.0, 0.0)
 
     def frame(seed):
         rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(6)]

@@ -1,0 +1,253 @@
+"""Simulated LiDAR frames from traffic: traffic, scene, raycast, weather, and KITTI export.
+
+:class:`Simulation` reads top to bottom as the pipeline of one frame: step the
+traffic, place the vehicles in the scene, sweep every sensor of the rig,
+apply the weather to each sweep, merge the points in the vehicle frame.
+:func:`scan_dataset` writes such frames as a KITTI dataset
+(:mod:`sim.export`).
+
+Randomness: one :class:`numpy.random.SeedSequence` per run spawns independent
+streams for the traffic (highway-env's seed), the scene (paint colours), each
+sensor (range noise) and the weather, so the same seed gives the same frames.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from adathresh.atomic import write_tree_atomic
+from adathresh.types import Boxes3D, InputError
+from sim.export import KITTI_CLASS, ExportConfig, frame_labels, write_frame
+from sim.lidar import Rig, level_pose, rig_preset
+from sim.scan import PointCloud, RangeImage
+from sim.scene import SceneConfig, VehicleBox, assemble, build_static
+from sim.sweep import merged_cloud, render_rig, visible_fraction
+from sim.traffic import HighwayTraffic, TrafficConfig, TrafficState, make_scenario
+
+EGO_ID = 0
+
+
+@dataclass(frozen=True)
+class ScanSpec:
+    """What to simulate.
+
+    Attributes
+    ----------
+    scenario : str
+        A name from :data:`sim.traffic.SCENARIO_NAMES`.
+    scenario_params : tuple of (str, value)
+        Parameters of the scenario (e.g. ``(("distance_m", 60.0),)``).
+    rig : str
+        A rig preset (:data:`sim.lidar.RIGS`).
+    frames : int
+        Number of LiDAR frames (one per traffic step at 10 Hz).
+    seed : int
+    weather : str
+        A weather spec (``clear`` for none).
+    traffic : TrafficConfig
+    scene : SceneConfig
+    backend : str
+        Raycasting backend.
+    """
+
+    scenario: str = "highway-traffic"
+    scenario_params: tuple = ()
+    rig: str = "car_1x32"
+    frames: int = 10
+    seed: int = 0
+    weather: str = "clear"
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    backend: str = "auto"
+
+    def __post_init__(self):
+        if int(self.frames) != self.frames or self.frames < 1:
+            raise InputError(f"frames: must be a positive integer, got {self.frames!r}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise InputError(f"seed: must be a non-negative integer, got {self.seed!r}")
+
+
+@dataclass(frozen=True)
+class SimFrame:
+    """One simulated frame.
+
+    Attributes
+    ----------
+    index : int
+    state : TrafficState
+    vehicle_to_world : ndarray, shape (4, 4)
+        Pose of the ego's vehicle frame (rear axle on the ground).
+    images : list of RangeImage
+        Every sensor's sweep, after weather.
+    cloud : PointCloud
+        All returns in the vehicle frame.
+    objects : Boxes3D
+        Other vehicles in the vehicle frame, labels KITTI types.
+    object_ids : ndarray of int, shape (n,)
+    visible : ndarray, shape (n,)
+        Visible-ray fraction of each object before weather (occlusion).
+    """
+
+    index: int
+    state: TrafficState
+    vehicle_to_world: np.ndarray
+    images: list
+    cloud: PointCloud
+    objects: Boxes3D
+    object_ids: np.ndarray
+    visible: np.ndarray
+
+
+def _vehicle(actor, reflectivity: float) -> VehicleBox:
+    return VehicleBox(
+        actor.actor_id,
+        actor.x_m,
+        actor.y_m,
+        actor.yaw_rad,
+        actor.length_m,
+        actor.width_m,
+        actor.height_m,
+        reflectivity,
+    )
+
+
+class Simulation:
+    """Traffic, scene and rig of one run; :meth:`frames` yields :class:`SimFrame`."""
+
+    def __init__(self, spec: ScanSpec):
+        self.spec = spec
+        self.rig: Rig = rig_preset(spec.rig)
+        scenario = make_scenario(spec.scenario, **dict(spec.scenario_params))
+        self.traffic = HighwayTraffic(spec.traffic, scenario)
+        seeds = np.random.SeedSequence(spec.seed)
+        traffic_seed, scene_seed, weather_seed, *sensor_seeds = seeds.spawn(
+            3 + len(self.rig.sensors)
+        )
+        self._traffic_seed = int(traffic_seed.generate_state(1)[0])
+        self._scene_rng = np.random.default_rng(scene_seed)
+        self._sensor_rngs = [np.random.default_rng(s) for s in sensor_seeds]
+        self._weather_seed = weather_seed
+        self._paint: dict[int, float] = {}
+        self.static = build_static(self.traffic.road_geometry, spec.scene)
+        self.reach_m = max(s.max_range_m for s in self.rig.sensors) + self.rig.vehicle_length_m
+
+    def _reflectivity(self, actor_id: int) -> float:
+        if actor_id not in self._paint:
+            lo, hi = self.spec.scene.paint_reflectivity_range
+            self._paint[actor_id] = float(self._scene_rng.uniform(lo, hi))
+        return self._paint[actor_id]
+
+    def vehicle_to_world(self, state: TrafficState) -> np.ndarray:
+        """Pose of the ego's vehicle frame: the rear axle under the body centre's line."""
+        ego = state.ego
+        back = self.rig.reference_x_m
+        return level_pose(
+            ego.x_m + back * np.cos(ego.yaw_rad),
+            ego.y_m + back * np.sin(ego.yaw_rad),
+            0.0,
+            ego.yaw_rad,
+        )
+
+    def frame(self, index: int, state: TrafficState) -> SimFrame:
+        """Render the rig at a traffic state."""
+        ego = state.ego
+        near = [a for a in state.actors if abs(a.x_m - ego.x_m) <= self.reach_m]
+        vehicles = [_vehicle(a, self._reflectivity(a.actor_id)) for a in near]
+        body = VehicleBox(
+            EGO_ID,
+            ego.x_m,
+            ego.y_m,
+            ego.yaw_rad,
+            self.rig.vehicle_length_m,
+            self.rig.vehicle_width_m,
+            self.rig.vehicle_height_m,
+            0.0,
+        )
+        scene = assemble(
+            self.static, vehicles, body, (ego.x_m - self.reach_m, ego.x_m + self.reach_m)
+        )
+        pose = self.vehicle_to_world(state)
+        images = render_rig(
+            scene, self.rig, pose, self._sensor_rngs, state.time_s, self.spec.backend
+        )
+        clear_cloud = merged_cloud(images)
+        ids = np.array([v.object_id for v in vehicles], dtype=np.int64)
+        counts = dict(zip(*np.unique(clear_cloud.object_id, return_counts=True), strict=True))
+        visible = visible_fraction(scene, self.rig, pose, ids, counts, self.spec.backend)
+        images = [self._weather(image) for image in images]
+        world_to_vehicle = np.linalg.inv(pose)
+        centers = np.array([[v.x_m, v.y_m, v.height_m / 2, 1.0] for v in vehicles]).reshape(-1, 4)
+        objects = Boxes3D(
+            (centers @ world_to_vehicle.T)[:, :3],
+            np.array([[v.length_m, v.width_m, v.height_m] for v in vehicles]).reshape(-1, 3),
+            np.array([v.yaw_rad - ego.yaw_rad for v in vehicles]),
+            np.array([KITTI_CLASS[a.vehicle_class] for a in near], dtype=np.str_),
+        )
+        return SimFrame(index, state, pose, images, merged_cloud(images), objects, ids, visible)
+
+    def _weather(self, image: RangeImage) -> RangeImage:
+        if self.spec.weather != "clear":
+            raise InputError("weather: only 'clear' is available until the weather models land")
+        return image
+
+    def frames(self) -> Iterator[SimFrame]:
+        """The run's frames; the ego holds its speed (the closed loop will drive it)."""
+        state = self.traffic.reset(self._traffic_seed)
+        for index in range(int(self.spec.frames)):
+            if index:
+                state = self.traffic.step(0.0)
+            yield self.frame(index, state)
+
+
+def _to_export_frame(frame: SimFrame, rig: Rig) -> tuple[PointCloud, Boxes3D]:
+    vehicle_to_export = np.linalg.inv(rig.export_to_vehicle)
+    c = frame.cloud
+    xyz = c.xyz_m.astype(np.float64) @ vehicle_to_export[:3, :3].T + vehicle_to_export[:3, 3]
+    cloud = PointCloud(
+        xyz.astype(np.float32), c.intensity, c.ring, c.sensor_id, c.source, c.object_id
+    )
+    o = frame.objects
+    centers = o.centers @ vehicle_to_export[:3, :3].T + vehicle_to_export[:3, 3]
+    return cloud, Boxes3D(centers, o.sizes, o.yaw, o.labels)
+
+
+def scan_dataset(
+    spec: ScanSpec,
+    out_dir: str | os.PathLike,
+    fov: str = "front",
+    force: bool = False,
+    progress=None,
+) -> dict:
+    """Simulate ``spec`` and write it as a KITTI dataset (all or nothing).
+
+    Returns
+    -------
+    dict
+        ``frames``, ``points``, ``labelled`` (objects written, DontCare
+        included), ``sources`` (points per source over the dataset).
+    """
+    export = ExportConfig(fov=fov)
+    simulation = Simulation(spec)
+    totals: dict[str, int] = {}
+    summary = {"frames": 0, "points": 0, "labelled": 0}
+
+    def write(tmp: Path):
+        frames = simulation.frames()
+        for frame in progress(frames, total=int(spec.frames)) if progress else frames:
+            cloud, boxes = _to_export_frame(frame, simulation.rig)
+            hits = np.array([np.count_nonzero(cloud.object_id == i) for i in frame.object_ids])
+            labels = frame_labels(boxes, hits, frame.visible, export)
+            write_frame(tmp, f"{frame.index:06d}", cloud, labels, export.calib)
+            summary["frames"] += 1
+            summary["points"] += len(cloud)
+            summary["labelled"] += len(labels)
+            for name, n in cloud.source_counts().items():
+                totals[name] = totals.get(name, 0) + n
+
+    write_tree_atomic(Path(out_dir), write, force)
+    return {**summary, "sources": totals}

@@ -1,0 +1,138 @@
+"""End-to-end checks of the simulation subcommands: scan, view, replay-kitti, density."""
+
+import json
+
+import numpy as np
+import pytest
+
+from adathresh.kitti.io import read_calib, read_labels, read_velodyne
+from scenarios.cli import main
+from tests.scenarios.test_cli_kitti import _one_line_error, run
+
+
+@pytest.fixture(scope="module")
+def stopped_car(tmp_path_factory):
+    out = tmp_path_factory.mktemp("scan") / "stopped"
+    code = main(
+        [
+            "scan",
+            "--scenario",
+            "stopped-car",
+            "--param",
+            "distance_m=40",
+            "--frames",
+            "3",
+            "--seed",
+            "3",
+            "-o",
+            str(out),
+        ]
+    )
+    assert code == 0
+    return out
+
+
+def test_scan_writes_a_consistent_kitti_dataset(stopped_car):
+    ids = sorted(p.stem for p in (stopped_car / "velodyne").iterdir())
+    assert ids == ["000000", "000001", "000002"]
+    for sub in ("label_2", "calib", "points"):
+        assert sorted(p.stem for p in (stopped_car / sub).iterdir()) == ids
+    scan = read_velodyne(stopped_car / "velodyne" / "000000.bin")
+    with np.load(stopped_car / "points" / "000000.npz") as gt:
+        np.testing.assert_array_equal(scan[:, :3], gt["xyz_m"])
+        np.testing.assert_array_equal(scan[:, 3], gt["intensity"])
+        assert set(gt.files) == {"xyz_m", "intensity", "ring", "sensor_id", "source", "object_id"}
+        assert {1, 2} <= set(np.unique(gt["source"]).tolist())  # ground and the vehicle
+    assert json.loads((stopped_car / "sources.json").read_text())["2"] == "VEHICLE"
+    labels = read_labels(stopped_car / "label_2" / "000000.txt", with_score=False)
+    calib = read_calib(stopped_car / "calib" / "000000.txt")
+    cars = labels.subset(labels.type == "Car")
+    assert len(cars) == 1
+    from adathresh.kitti.io import objects_to_boxes
+
+    box = objects_to_boxes(cars, calib)
+    # 40 m ahead of the ego's centre, where the single roof sensor sits, in the ego lane
+    assert box.centers[0, 0] == pytest.approx(40.0, abs=0.05)
+    assert abs(box.centers[0, 1]) < 0.05
+    # the ground lies one mounting height below the sensor, as in KITTI
+    ground = scan[np.load(stopped_car / "points" / "000000.npz")["source"] == 1]
+    assert np.median(ground[:, 2]) == pytest.approx(-1.9, abs=0.05)
+
+
+def test_scan_is_deterministic(stopped_car, tmp_path):
+    again = tmp_path / "again"
+    assert (
+        main(
+            [
+                "scan",
+                "--scenario",
+                "stopped-car",
+                "--param",
+                "distance_m=40",
+                "--frames",
+                "3",
+                "--seed",
+                "3",
+                "-o",
+                str(again),
+            ]
+        )
+        == 0
+    )
+    for fid in ("000000", "000002"):
+        a = (stopped_car / "velodyne" / f"{fid}.bin").read_bytes()
+        assert a == (again / "velodyne" / f"{fid}.bin").read_bytes()
+
+
+def test_view(stopped_car, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    code, out, _ = run(capsys, "view", stopped_car, "--frame", "000001", "-o", tmp_path / "v.png")
+    assert code == 0 and (tmp_path / "v.png").stat().st_size > 10_000
+
+
+def test_scan_user_errors(tmp_path, capsys):
+    _one_line_error(
+        capsys, "scan", "--scenario", "traffic-jam", "-o", tmp_path / "x", match="valid"
+    )
+    _one_line_error(capsys, "scan", "--rig", "truck_8x32", "-o", tmp_path / "x", match="valid")
+    _one_line_error(
+        capsys,
+        "scan",
+        "--scenario",
+        "stopped-car",
+        "--param",
+        "gap=3",
+        "-o",
+        tmp_path / "x",
+        match="gap",
+    )
+    assert not (tmp_path / "x").exists()
+
+
+def test_replay_and_density_against_real_kitti(kitti_real, tmp_path, capsys):
+    code, _, _ = run(
+        capsys,
+        "replay-kitti",
+        "--kitti",
+        kitti_real,
+        "--sensor",
+        "hdl64e",
+        "-o",
+        tmp_path / "replay",
+    )
+    assert code == 0
+    assert sorted(p.stem for p in (tmp_path / "replay" / "velodyne").iterdir()) == [
+        f"{i:06d}" for i in range(6)
+    ]
+    code, out, _ = run(
+        capsys, "density", "--kitti", kitti_real, "--sim", tmp_path / "replay", "--json"
+    )
+    assert code == 0
+    rows = json.loads(out)["objects"]
+    assert {"frame", "type", "range_m", "real", "sim"} <= set(rows[0])
+    cars = [r for r in rows if r["type"] == "Car" and r["range_m"] < 45]
+    assert len(cars) == 3
+    # Within 45 m, simulated points on a car are within a factor 1.5 of KITTI's
+    # (README of shared/data/kitti_real: 680, 67, 77 real points at 13.5, 34.8, 41.6 m).
+    for r in cars:
+        assert 1 / 1.5 <= r["sim"] / r["real"] <= 1.5, r
