@@ -153,8 +153,12 @@ class Simulation:
             ego.yaw_rad,
         )
 
-    def frame(self, index: int, state: TrafficState) -> SimFrame:
-        """Render the rig at a traffic state."""
+    def frame(self, index: int, state: TrafficState, occlusion: bool = True) -> SimFrame:
+        """Render the rig at a traffic state.
+
+        ``occlusion`` computes each object's visible-ray fraction (for KITTI
+        labels; one extra cast per object and sensor), else it is NaN.
+        """
         ego = state.ego
         near = [a for a in state.actors if abs(a.x_m - ego.x_m) <= self.reach_m]
         vehicles = [_vehicle(a, self._reflectivity(a.actor_id)) for a in near]
@@ -175,10 +179,12 @@ class Simulation:
         images = render_rig(
             scene, self.rig, pose, self._sensor_rngs, state.time_s, self.spec.backend
         )
-        clear_cloud = merged_cloud(images)
         ids = np.array([v.object_id for v in vehicles], dtype=np.int64)
-        counts = dict(zip(*np.unique(clear_cloud.object_id, return_counts=True), strict=True))
-        visible = visible_fraction(scene, self.rig, pose, ids, counts, self.spec.backend)
+        visible = np.full(len(ids), np.nan)
+        if occlusion:
+            hit_ids = np.concatenate([image.object_id[image.hit] for image in images])
+            counts = dict(zip(*np.unique(hit_ids, return_counts=True), strict=True))
+            visible = visible_fraction(scene, self.rig, pose, ids, counts, self.spec.backend)
         images = [self._weather(image) for image in images]
         world_to_vehicle = np.linalg.inv(pose)
         centers = np.array([[v.x_m, v.y_m, v.height_m / 2, 1.0] for v in vehicles]).reshape(-1, 4)
@@ -195,13 +201,13 @@ class Simulation:
             raise InputError("weather: only 'clear' is available until the weather models land")
         return image
 
-    def frames(self) -> Iterator[SimFrame]:
+    def frames(self, occlusion: bool = True) -> Iterator[SimFrame]:
         """The run's frames; the ego holds its speed (the closed loop will drive it)."""
         state = self.traffic.reset(self._traffic_seed)
         for index in range(int(self.spec.frames)):
             if index:
                 state = self.traffic.step(0.0)
-            yield self.frame(index, state)
+            yield self.frame(index, state, occlusion)
 
 
 def _to_export_frame(frame: SimFrame, rig: Rig) -> tuple[PointCloud, Boxes3D]:

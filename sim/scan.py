@@ -149,17 +149,21 @@ class RangeImage:
 
     def to_points(self) -> PointCloud:
         """The returns as a point cloud in the vehicle frame."""
-        hit = self.hit
-        xyz = self.directions()[hit] * self.range_m[hit][:, None].astype(np.float64)
+        beam, col = np.nonzero(self.hit)
+        el = np.radians(self.elevation_deg)[beam]
+        az = np.radians(self.azimuth_deg[beam, col])
+        r = self.range_m[beam, col].astype(np.float64)
+        xyz = np.column_stack(
+            [r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)]
+        )
         xyz = xyz @ self.sensor_to_vehicle[:3, :3].T + self.sensor_to_vehicle[:3, 3]
-        ring = np.broadcast_to(np.arange(self.shape[0])[:, None], self.shape)[hit]
         return PointCloud(
             xyz_m=xyz.astype(np.float32),
-            intensity=self.intensity[hit],
-            ring=ring.astype(np.uint8),
+            intensity=self.intensity[beam, col],
+            ring=beam.astype(np.uint8),
             sensor_id=np.full(len(xyz), self.sensor_id, dtype=np.uint8),
-            source=self.source[hit],
-            object_id=self.object_id[hit],
+            source=self.source[beam, col],
+            object_id=self.object_id[beam, col],
         )
 
 
