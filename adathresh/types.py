@@ -27,6 +27,8 @@ class MissingDependency(ImportError):
 def frozen_array(value, name: str, dtype, shape: tuple, finite: bool = True) -> np.ndarray:
     """Return a read-only copy of ``value`` with the given dtype and shape.
 
+    A read-only array of the right dtype is returned as it is, not copied.
+
     Parameters
     ----------
     value : array_like
@@ -46,7 +48,10 @@ def frozen_array(value, name: str, dtype, shape: tuple, finite: bool = True) -> 
         On a shape mismatch or a non-finite value.
     """
     try:
-        arr = np.array(value, dtype=dtype, copy=True)
+        if isinstance(value, np.ndarray) and not value.flags.writeable and value.dtype == dtype:
+            arr = value  # already frozen: sharing it is safe and saves a copy
+        else:
+            arr = np.array(value, dtype=dtype, copy=True)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: cannot convert to {np.dtype(dtype).name}: {exc}") from None
     if arr.ndim != len(shape) or any(
@@ -56,7 +61,8 @@ def frozen_array(value, name: str, dtype, shape: tuple, finite: bool = True) -> 
         raise InputError(f"{name}: expected shape {want}, got {arr.shape}")
     if finite and arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
         raise InputError(f"{name}: contains NaN or infinity")
-    arr.setflags(write=False)
+    if arr.flags.writeable:
+        arr.setflags(write=False)
     return arr
 
 

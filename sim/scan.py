@@ -150,11 +150,12 @@ class RangeImage:
     def to_points(self) -> PointCloud:
         """The returns as a point cloud in the vehicle frame."""
         beam, col = np.nonzero(self.hit)
-        el = np.radians(self.elevation_deg)[beam]
-        az = np.radians(self.azimuth_deg[beam, col])
+        el = np.radians(self.elevation_deg)
         r = self.range_m[beam, col].astype(np.float64)
+        horizontal = r * np.cos(el)[beam]
+        az = np.radians(self.azimuth_deg[beam, col])
         xyz = np.column_stack(
-            [r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)]
+            [horizontal * np.cos(az), horizontal * np.sin(az), r * np.sin(el)[beam]]
         )
         xyz = xyz @ self.sensor_to_vehicle[:3, :3].T + self.sensor_to_vehicle[:3, 3]
         return PointCloud(

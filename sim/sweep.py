@@ -18,9 +18,10 @@ from __future__ import annotations
 import numpy as np
 
 from sim.lidar import Rig, SensorModel
-from sim.raycast import cast_sweep, surface_normals
-from sim.scan import PointCloud, RangeImage, Source
-from sim.scene import GROUND_TAG, Scene, isolate
+from sim.raycast import cast_sweep
+from sim.scan import PointCloud, RangeImage
+from sim.scene import Scene, isolate
+from sim.shade import shade, shade_numpy
 
 MIN_REFLECTIVITY = 0.1
 """Reflectivity just detectable at normal incidence at the rated maximum range."""
@@ -39,33 +40,20 @@ def detected_returns(
         True range and reflectivity x cos(incidence).
     tag : ndarray of int32, shape (k,)
     """
-    world_to_sensor = np.linalg.inv(sensor_to_world)
-    prims = scene.primitives.transformed(world_to_sensor)
+    prims = scene.primitives.transformed(np.linalg.inv(sensor_to_world))
     range_m, tag = cast_sweep(prims, sensor, backend=backend)
-
-    # Work on the hit rays only, as flat arrays.
-    idx = np.flatnonzero(np.isfinite(range_m))
-    r, t = range_m.ravel()[idx], tag.ravel()[idx]
-    # The carrying vehicle's body (source NONE) occludes without returning.
-    valid = (scene.tag_source[t] != Source.NONE) & (r >= sensor.min_range_m)
-    valid &= r <= sensor.max_range_m
-    idx, r, t = idx[valid], r[valid], t[valid]
-    d = sensor.ray_directions().reshape(-1, 3)[idx]
-    points = d * r[:, None]
-
-    on_ground = t == GROUND_TAG
-    cos_inc = np.abs(d[:, 2])  # the ground's normal is +z
-    rho = scene.tag_reflectivity[t]
-    if on_ground.any():
-        world_xy = points[on_ground] @ sensor_to_world[:2, :3].T + sensor_to_world[:2, 3]
-        rho[on_ground] = scene.ground_reflectivity(world_xy[:, 0], world_xy[:, 1])
-    other = ~on_ground
-    if other.any():
-        normals = surface_normals(prims, t[other], points[other])
-        cos_inc[other] = np.abs(np.einsum("ij,ij->i", normals, d[other]))
-    signal = rho * cos_inc
-    detected = signal >= MIN_REFLECTIVITY * (r / sensor.max_range_m) ** 2
-    return idx[detected], r[detected], signal[detected], t[detected]
+    shader = shade_numpy if backend == "numpy" else shade
+    return shader(
+        scene,
+        prims,
+        range_m,
+        tag,
+        sensor.ray_directions(),
+        sensor_to_world,
+        sensor.min_range_m,
+        sensor.max_range_m,
+        MIN_REFLECTIVITY,
+    )
 
 
 def render_sweep(

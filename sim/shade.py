@@ -1,0 +1,258 @@
+"""From raycast hits to detected returns: reflectivity, incidence and the detection limit.
+
+For every hit within the sensor's range limits that is not the carrying
+vehicle's body, the signal is ``reflectivity * cos(incidence)``; the ground's
+reflectivity depends on where the ray lands (:meth:`sim.scene.Scene.ground_reflectivity`),
+its normal is +z; a box's normal is that of the face hit, a cylinder's radial
+or that of a cap. A return is detected when ``signal / R**2`` reaches
+``min_reflectivity / R_max**2``.
+
+:func:`shade` is compiled with numba; :func:`shade_numpy` is its pure-numpy
+twin, which the tests compare it with and which runs without numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.raycast import surface_normals
+from sim.raycast.primitives import NO_HIT, Primitives
+from sim.scan import Source
+from sim.scene import GROUND_TAG, MARKING_WIDTH_M, STRIPE_LENGTH_M, STRIPE_PERIOD_M, Scene
+
+try:
+    import numba
+except ImportError:  # the [fast] extra is optional
+    numba = None
+
+_GROUND, _BOX, _CYLINDER = 0, 1, 2
+_LINE_KIND = {"none": 0, "striped": 1, "continuous": 2}
+
+
+def shade_numpy(
+    scene: Scene,
+    prims: Primitives,
+    range_m,
+    tag,
+    directions,
+    sensor_to_world,
+    min_range_m: float,
+    max_range_m: float,
+    min_reflectivity: float,
+):
+    """Detected returns of one sweep (numpy).
+
+    Parameters
+    ----------
+    scene : Scene
+        Tag tables and ground reflectivity.
+    prims : Primitives
+        The scene's primitives in the sensor frame (as cast).
+    range_m, tag : ndarray, shape (B, A)
+        The raycaster's output.
+    directions : ndarray, shape (B, A, 3)
+    sensor_to_world : ndarray, shape (4, 4)
+    min_range_m, max_range_m, min_reflectivity : float
+
+    Returns
+    -------
+    ray : ndarray of int64, shape (k,)
+        Flat index of each detected ray.
+    range_m, signal : ndarray, shape (k,)
+    tag : ndarray of int32, shape (k,)
+    """
+    idx = np.flatnonzero(np.isfinite(range_m))
+    r, t = range_m.ravel()[idx], tag.ravel()[idx]
+    # The carrying vehicle's body (source NONE) occludes without returning.
+    valid = (scene.tag_source[t] != Source.NONE) & (r >= min_range_m) & (r <= max_range_m)
+    idx, r, t = idx[valid], r[valid], t[valid]
+    d = directions.reshape(-1, 3)[idx]
+    points = d * r[:, None]
+    on_ground = t == GROUND_TAG
+    cos_inc = np.abs(d[:, 2])  # the ground's normal is +z
+    rho = scene.tag_reflectivity[t]
+    if on_ground.any():
+        world_xy = points[on_ground] @ sensor_to_world[:2, :3].T + sensor_to_world[:2, 3]
+        rho[on_ground] = scene.ground_reflectivity(world_xy[:, 0], world_xy[:, 1])
+    other = ~on_ground
+    if other.any():
+        normals = surface_normals(prims, t[other], points[other])
+        cos_inc[other] = np.abs(np.einsum("ij,ij->i", normals, d[other]))
+    signal = rho * cos_inc
+    detected = signal >= min_reflectivity * (r / max_range_m) ** 2
+    return idx[detected], r[detected], signal[detected], t[detected]
+
+
+def _tag_tables(scene: Scene, prims: Primitives):
+    """Per tag: primitive kind (-1 none) and index within its kind."""
+    n = len(scene.tag_source)
+    kind = np.full(n, -1, np.int8)
+    index = np.zeros(n, np.int64)
+    if prims.ground_z is not None:
+        kind[prims.ground_tag] = _GROUND
+    kind[prims.box_tag] = _BOX
+    index[prims.box_tag] = np.arange(prims.n_boxes)
+    kind[prims.cyl_tag] = _CYLINDER
+    index[prims.cyl_tag] = np.arange(prims.n_cylinders)
+    return kind, index
+
+
+def _road_arrays(scene: Scene):
+    road, cfg = scene.road, scene.config
+    boundary_kind = np.array([_LINE_KIND[k] for k in road.boundary_line_types], np.int8)
+    return (
+        np.asarray(road.boundary_y_m, np.float64),
+        boundary_kind,
+        np.array(
+            [
+                road.y_min_m,
+                road.y_max_m,
+                road.start_x_m,
+                cfg.asphalt_reflectivity,
+                cfg.marking_reflectivity,
+                cfg.shoulder_reflectivity,
+                STRIPE_PERIOD_M,
+                STRIPE_LENGTH_M,
+                MARKING_WIDTH_M / 2,
+            ]
+        ),
+    )
+
+
+def _shade_kernel(
+    range_m,
+    tag,
+    dirs,
+    tag_source,
+    tag_refl,
+    tag_kind,
+    tag_index,
+    box_center,
+    box_half,
+    box_yaw,
+    cyl_center,
+    cyl_z,
+    cyl_radius,
+    s2w,
+    boundary_y,
+    boundary_kind,
+    road,
+    limits,
+    out_signal,
+):
+    """Fill ``out_signal`` (B*A,) with each ray's signal, -1 where nothing is detected."""
+    min_range, max_range, min_refl = limits[0], limits[1], limits[2]
+    y_min, y_max, start_x = road[0], road[1], road[2]
+    asphalt, marking, shoulder = road[3], road[4], road[5]
+    period, stripe, half_width = road[6], road[7], road[8]
+    n_beams, n_azimuth = range_m.shape
+    for b in range(n_beams):
+        for a in range(n_azimuth):
+            k = b * n_azimuth + a
+            out_signal[k] = -1.0
+            r = range_m[b, a]
+            if not (r <= max_range) or r < min_range:  # also rejects inf
+                continue
+            t = tag[b, a]
+            if t == NO_HIT or tag_source[t] == 0:
+                continue
+            dx, dy, dz = dirs[b, a, 0], dirs[b, a, 1], dirs[b, a, 2]
+            px, py, pz = dx * r, dy * r, dz * r
+            kind = tag_kind[t]
+            rho = tag_refl[t]
+            if kind == _GROUND:
+                cos_inc = abs(dz)
+                wx = s2w[0, 0] * px + s2w[0, 1] * py + s2w[0, 2] * pz + s2w[0, 3]
+                wy = s2w[1, 0] * px + s2w[1, 1] * py + s2w[1, 2] * pz + s2w[1, 3]
+                rho = asphalt if y_min <= wy <= y_max else shoulder
+                on_stripe = (wx - start_x) % period < stripe
+                for j in range(boundary_y.shape[0]):
+                    line = boundary_kind[j]
+                    if line != 0 and abs(wy - boundary_y[j]) <= half_width:
+                        if line == 2 or on_stripe:
+                            rho = marking
+            elif kind == _BOX:
+                i = tag_index[t]
+                c, s = math.cos(box_yaw[i]), math.sin(box_yaw[i])
+                qx, qy, qz = px - box_center[i, 0], py - box_center[i, 1], pz - box_center[i, 2]
+                lx, ly = c * qx + s * qy, c * qy - s * qx
+                gx = abs(lx) - box_half[i, 0]
+                gy = abs(ly) - box_half[i, 1]
+                gz = abs(qz) - box_half[i, 2]
+                if gx >= gy and gx >= gz:
+                    cos_inc = abs(c * dx + s * dy)
+                elif gy >= gz:
+                    cos_inc = abs(-s * dx + c * dy)
+                else:
+                    cos_inc = abs(dz)
+            else:
+                i = tag_index[t]
+                qx, qy = px - cyl_center[i, 0], py - cyl_center[i, 1]
+                rho_xy = math.sqrt(qx * qx + qy * qy)
+                g_side = rho_xy - cyl_radius[i]
+                g_bottom, g_top = cyl_z[i, 0] - pz, pz - cyl_z[i, 1]
+                if g_side >= g_bottom and g_side >= g_top and rho_xy > 0.0:
+                    cos_inc = abs(qx * dx + qy * dy) / rho_xy
+                else:
+                    cos_inc = abs(dz)
+            signal = rho * cos_inc
+            if signal >= min_refl * (r / max_range) ** 2:
+                out_signal[k] = signal
+
+
+if numba is not None:
+    _shade_kernel = numba.njit(cache=True)(_shade_kernel)
+
+
+def shade(
+    scene: Scene,
+    prims: Primitives,
+    range_m,
+    tag,
+    directions,
+    sensor_to_world,
+    min_range_m: float,
+    max_range_m: float,
+    min_reflectivity: float,
+):
+    """:func:`shade_numpy`, compiled (falls back to the numpy twin without numba)."""
+    if numba is None:
+        return shade_numpy(
+            scene,
+            prims,
+            range_m,
+            tag,
+            directions,
+            sensor_to_world,
+            min_range_m,
+            max_range_m,
+            min_reflectivity,
+        )
+    kind, index = _tag_tables(scene, prims)
+    boundary_y, boundary_kind, road = _road_arrays(scene)
+    signal = np.empty(range_m.size)
+    _shade_kernel(
+        range_m,
+        tag,
+        directions,
+        scene.tag_source,
+        scene.tag_reflectivity,
+        kind,
+        index,
+        prims.box_center,
+        prims.box_half,
+        prims.box_yaw,
+        prims.cyl_center,
+        prims.cyl_z,
+        prims.cyl_radius,
+        np.ascontiguousarray(sensor_to_world),
+        boundary_y,
+        boundary_kind,
+        road,
+        np.array([min_range_m, max_range_m, min_reflectivity]),
+        signal,
+    )
+    idx = np.flatnonzero(signal >= 0.0)
+    return idx, range_m.ravel()[idx], signal[idx], tag.ravel()[idx]
