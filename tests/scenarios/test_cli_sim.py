@@ -10,26 +10,17 @@ from scenarios.cli import main
 from tests.scenarios.test_cli_kitti import _one_line_error, run
 
 
+STOPPED_CAR = ["scan", "--scenario", "stopped-car", "--param", "distance_m=40", "--frames", "3"]
+
+
+def _scan_stopped_car(out):
+    assert main([*STOPPED_CAR, "--seed", "3", "-o", str(out)]) == 0
+    return out
+
+
 @pytest.fixture(scope="module")
 def stopped_car(tmp_path_factory):
-    out = tmp_path_factory.mktemp("scan") / "stopped"
-    code = main(
-        [
-            "scan",
-            "--scenario",
-            "stopped-car",
-            "--param",
-            "distance_m=40",
-            "--frames",
-            "3",
-            "--seed",
-            "3",
-            "-o",
-            str(out),
-        ]
-    )
-    assert code == 0
-    return out
+    return _scan_stopped_car(tmp_path_factory.mktemp("scan") / "stopped")
 
 
 def test_scan_writes_a_consistent_kitti_dataset(stopped_car):
@@ -60,25 +51,7 @@ def test_scan_writes_a_consistent_kitti_dataset(stopped_car):
 
 
 def test_scan_is_deterministic(stopped_car, tmp_path):
-    again = tmp_path / "again"
-    assert (
-        main(
-            [
-                "scan",
-                "--scenario",
-                "stopped-car",
-                "--param",
-                "distance_m=40",
-                "--frames",
-                "3",
-                "--seed",
-                "3",
-                "-o",
-                str(again),
-            ]
-        )
-        == 0
-    )
+    again = _scan_stopped_car(tmp_path / "again")
     for fid in ("000000", "000002"):
         a = (stopped_car / "velodyne" / f"{fid}.bin").read_bytes()
         assert a == (again / "velodyne" / f"{fid}.bin").read_bytes()
