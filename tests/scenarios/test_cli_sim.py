@@ -9,7 +9,6 @@ from adathresh.kitti.io import read_calib, read_labels, read_velodyne
 from scenarios.cli import main
 from tests.scenarios.test_cli_kitti import _one_line_error, run
 
-
 STOPPED_CAR = ["scan", "--scenario", "stopped-car", "--param", "distance_m=40", "--frames", "3"]
 
 
