@@ -1,0 +1,264 @@
+"""What the weather models know about the sensor and the world.
+
+weather/ sees only range images (DESIGN.md section 2), so everything else a
+model needs arrives here as plain numbers and arrays: the sensor's detection
+calibration, its pose in the world (vegetation stays fixed in the world),
+the placed vegetation volumes and the vehicles that throw up spray.
+
+Intensity and power convention
+------------------------------
+A return's ``intensity`` is the surface reflectivity times the cosine of the
+incidence angle, range-compensated as Velodyne sensors report it (the sensor
+model's ``intensity_falloff`` is 0). The received power of a hard target is
+therefore proportional to ``intensity * T^2 / R^2`` (``T`` the one-way
+transmittance of the air), and every model works in these units of m^-2.
+
+The detection threshold is calibrated by one pair of numbers:
+a target of intensity ``calibration_reflectivity`` at range ``max_range_m`` in
+clear air is just detectable, so ``P_min = calibration_reflectivity /
+max_range_m^2``. The defaults (0.1 at 100 m: a 10 % target at the HDL-32E's
+rated 100 m, the way datasheets quote range) keep every car-like return the
+sensor model produces inside 100 m above threshold in clear air. A return's
+*margin* is its power over ``P_min``; it is detected when the margin is >= 1.
+
+The sensor model cuts returns only at its maximum range, so it also reports
+returns the calibration would call too weak (grazing ground far away has
+intensity ~ 0.01). Those were detected, so their clear-air margin is raised to
+1: they are the first returns weather removes. Near the threshold, loss is
+gradual: a return's power fluctuates (``detection_sigma``), see
+:meth:`SensorCalibration.survives`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.special import lambertw, ndtr
+
+from sim.scan import InputError, frozen_array
+from weather.params import ModelParams, param
+from weather.porous import Volumes
+
+
+@dataclass(frozen=True)
+class SensorCalibration(ModelParams):
+    """Detection calibration and beam geometry of one sensor (defaults: HDL-32E)."""
+
+    model = "sensor"
+    summary = "detection threshold calibration and beam geometry"
+
+    max_range_m: float = param(
+        100.0,
+        "m",
+        "clear-air range at which a target of calibration_reflectivity is just detectable",
+        low=0,
+        low_open=True,
+        high=10_000,
+    )
+    calibration_reflectivity: float = param(
+        0.1,
+        "1",
+        "intensity of the target that is just detectable at max_range_m",
+        low=0,
+        low_open=True,
+        high=1,
+    )
+    min_range_m: float = param(
+        0.5, "m", "returns closer than this are not reported", low=0, high=100
+    )
+    beam_divergence_rad: float = param(
+        3e-3,
+        "rad",
+        "full-angle beam divergence (footprint diameter per metre)",
+        low=0,
+        low_open=True,
+        high=0.1,
+    )
+    detection_sigma: float = param(
+        0.3,
+        "1",
+        "log-normal sigma of a return's power around its mean (speckle, noise)",
+        low=0,
+        high=3,
+    )
+    range_accuracy_m: float = param(
+        0.02,
+        "m",
+        "range accuracy dR: a return at margin q has sigma dR / sqrt(2 q) (LISA)",
+        low=0,
+        high=1,
+    )
+
+    def check(self) -> None:
+        if self.min_range_m >= self.max_range_m:
+            raise InputError("sensor.min_range_m: must be smaller than sensor.max_range_m")
+
+    @property
+    def threshold_power_m2(self) -> float:
+        """Detection threshold ``P_min`` in intensity / R^2 units (m^-2)."""
+        return self.calibration_reflectivity / self.max_range_m**2
+
+    def margin(self, intensity: np.ndarray, range_m: np.ndarray) -> np.ndarray:
+        """Clear-air detection margin ``(i / rho_cal) (R_cal / R)^2`` of returns.
+
+        Parameters
+        ----------
+        intensity, range_m : ndarray, shape (...), float32
+            Intensity in [0, 1] and range in metres (inf gives 0).
+
+        Returns
+        -------
+        ndarray, shape (...), float32
+        """
+        scale = np.float32(self.max_range_m**2 / self.calibration_reflectivity)
+        return intensity * scale / (range_m * range_m)
+
+    def clear_margin(self, intensity: np.ndarray, range_m: np.ndarray) -> np.ndarray:
+        """:meth:`margin` raised to at least 1: the sensor model reported these returns."""
+        return np.maximum(self.margin(intensity, range_m), np.float32(1.0))
+
+    def survives(self, clear_margin: np.ndarray, loss: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Whether returns detected in clear air are still detected after a power loss.
+
+        A return's power fluctuates log-normally (sigma ``detection_sigma``)
+        around its mean; the sensor model reported it, so its fluctuation was
+        large enough in clear air. With the same fluctuation, the probability
+        it is still above threshold after the loss is
+        ``Phi(ln(q0 L) / sigma) / Phi(ln(q0) / sigma)``: 1 without loss,
+        smoothly falling for returns near the threshold. ``sigma = 0`` gives
+        the sharp threshold ``q0 L >= 1``.
+
+        Parameters
+        ----------
+        clear_margin : ndarray, shape (n,)
+            Clear-air margin q0 (>= 1, from :meth:`clear_margin`).
+        loss : ndarray, shape (n,)
+            Power factor L in [0, 1] (two-way transmittance).
+        u : ndarray, shape (n,)
+            Uniform draws on [0, 1), one per return.
+
+        Returns
+        -------
+        ndarray, shape (n,), bool
+        """
+        margin = clear_margin * loss
+        if self.detection_sigma == 0:
+            return margin >= 1.0
+        # Beyond 6 sigma the ratio differs from 1 by less than 1e-9.
+        out = margin >= np.float32(math.exp(6.0 * self.detection_sigma))
+        near = ~out & (margin > 0)
+        inv = 1.0 / self.detection_sigma
+        ratio = ndtr(np.log(margin[near]) * inv) / ndtr(np.log(clear_margin[near]) * inv)
+        out[near] = u[near] < ratio
+        return out
+
+    def range_at_margin(self, intensity, extinction_per_m: float, margin=1.0) -> np.ndarray:
+        """Range where a hard target's margin falls to ``margin`` under extinction.
+
+        Solves ``(i / rho_cal) (R_cal / R)^2 exp(-2 alpha R) = margin`` in closed
+        form: ``R = W(alpha R_cal sqrt(i / (rho_cal margin))) / alpha`` with the
+        Lambert W function (``R_cal sqrt(i / (rho_cal margin))`` at alpha = 0).
+
+        Parameters
+        ----------
+        intensity : array_like
+            Clear-air intensity of the target (reflectivity x cos(incidence)).
+        extinction_per_m : float
+            One-way extinction coefficient alpha (1/m).
+        margin : array_like
+            Margin to reach: 1 gives the detection range.
+
+        Returns
+        -------
+        ndarray
+            Range in metres.
+        """
+        clear = self.max_range_m * np.sqrt(
+            np.asarray(intensity, dtype=float) / (self.calibration_reflectivity * margin)
+        )
+        if extinction_per_m == 0:
+            return clear
+        return lambertw(extinction_per_m * clear).real / extinction_per_m
+
+    def intensity_of(self, power_m2: np.ndarray, range_m: np.ndarray) -> np.ndarray:
+        """Reported (range-compensated) intensity of a return of received power ``power_m2``."""
+        return np.minimum(power_m2 * range_m * range_m, np.float32(1.0)).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Vehicles:
+    """Moving vehicles in the world frame, for road spray.
+
+    Attributes
+    ----------
+    center_m : ndarray, shape (n, 3)
+        Box centres (world frame, metres).
+    size_m : ndarray, shape (n, 3)
+        Length, width, height in metres.
+    yaw_rad : ndarray, shape (n,)
+        Heading about +z from +x.
+    speed_mps : ndarray, shape (n,)
+        Ground speed (>= 0).
+    """
+
+    center_m: np.ndarray
+    size_m: np.ndarray
+    yaw_rad: np.ndarray
+    speed_mps: np.ndarray
+
+    def __post_init__(self):
+        center = frozen_array(self.center_m, "vehicles.center_m", np.float64, (None, 3))
+        n = len(center)
+        size = frozen_array(self.size_m, "vehicles.size_m", np.float64, (n, 3))
+        speed = frozen_array(self.speed_mps, "vehicles.speed_mps", np.float64, (n,))
+        if (size <= 0).any() or (speed < 0).any():
+            raise InputError("vehicles: sizes must be > 0 and speeds >= 0")
+        object.__setattr__(self, "center_m", center)
+        object.__setattr__(self, "size_m", size)
+        object.__setattr__(
+            self, "yaw_rad", frozen_array(self.yaw_rad, "vehicles.yaw_rad", np.float64, (n,))
+        )
+        object.__setattr__(self, "speed_mps", speed)
+
+    def __len__(self) -> int:
+        return len(self.center_m)
+
+
+@dataclass(frozen=True)
+class WeatherContext:
+    """Everything besides the range image that the models use.
+
+    Attributes
+    ----------
+    sensor : SensorCalibration
+        The sensor's detection calibration (map it from the sensor model:
+        ``max_range_m``, ``min_range_m``, ``beam_divergence_rad`` and
+        ``range_noise_m`` as ``range_accuracy_m``).
+    world_to_sensor : ndarray, shape (4, 4)
+        Pose of the world in the sensor frame for this sweep.
+    vegetation : Volumes or None
+        Roadside vegetation placed once per scene with
+        :func:`weather.vegetation.place_volumes` (world frame).
+    vehicles : Vehicles or None
+        Vehicles that throw up spray when the rain spec asks for it.
+    """
+
+    sensor: SensorCalibration = field(default_factory=SensorCalibration)
+    world_to_sensor: np.ndarray = field(default_factory=lambda: np.eye(4))
+    vegetation: Volumes | None = None
+    vehicles: Vehicles | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.sensor, SensorCalibration):
+            raise InputError("context.sensor: expected a SensorCalibration")
+        pose = frozen_array(self.world_to_sensor, "context.world_to_sensor", np.float64, (4, 4))
+        rot = pose[:3, :3]
+        if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or not math.isclose(pose[3, 3], 1.0):
+            raise InputError("context.world_to_sensor: must be a rigid transform")
+        object.__setattr__(self, "world_to_sensor", pose)
+        if self.vegetation is not None and not isinstance(self.vegetation, Volumes):
+            raise InputError("context.vegetation: expected weather.porous.Volumes or None")
+        if self.vehicles is not None and not isinstance(self.vehicles, Vehicles):
+            raise InputError("context.vehicles: expected weather.context.Vehicles or None")

@@ -1,0 +1,307 @@
+"""Fog: attenuation, soft-target backscatter and the strongest-return decision.
+
+After Hahner et al., "Fog Simulation on Real LiDAR Point Clouds for 3D Object
+Detection in Adverse Weather", ICCV 2021 (repository MartinHahner/LiDAR_fog_sim,
+``theory.py``, ``fog_simulation.py``, ``generate_integral_lookup_table.py``),
+with the physics of Rasshofer, Spies and Spies, "Influences of weather
+phenomena on automotive laser radar systems", Adv. Radio Sci. 9, 2011.
+
+Per ray with hard range R0 and intensity i (see :mod:`weather.context` for
+the power convention and the detection threshold ``P_min``):
+
+* extinction from meteorological visibility V (Koschmieder, 5 % contrast):
+  ``alpha = ln(20) / V``; backscatter ``beta = alpha / S`` with lidar ratio
+  S = ln(20) / 0.046 = 65.1 sr (Hahner's ``beta = 0.046 / MOR``);
+* hard target: power ``i exp(-2 alpha R0) / R0^2``, so a surviving return's
+  intensity is scaled by exactly ``exp(-2 alpha R0)``;
+* soft target (the fog in front of the target): the peak of the received
+  waveform ``P_soft(R) = C_A P0 beta * I(R; R0)`` with
+  ``I = integral_0^{2 tau} sin^2(pi t / 2 tau) exp(-2 alpha r) xi(r) / r^2
+  H(R0 - r) dt``, ``r = R - c t / 2``, a sin^2 pulse of half-power width tau
+  and the linear overlap xi (0 before ``overlap_start_m``, 1 after
+  ``overlap_full_m``). It is tabulated once per parameter set over R0 (it is
+  flat beyond ~5 m), never per ray. In intensity / R^2 units the soft power is
+  ``p_soft = g * pi * (c / 2) * beta * I``, where g = 1 is the textbook
+  Rasshofer model and the default ``g = 2 / (c Gamma)`` with Hahner's
+  Gamma = 1e-6 reproduces his calibration for a reflectivity-1 target;
+* fluctuation: the soft power is multiplied by a log-normal factor of median
+  1 (patchy fog, detector noise), so sky rays return fog with a probability
+  that rises smoothly with density instead of all at once;
+* decision, as a strongest-return sensor: fog wins if its margin is >= 1
+  and above the hard target's; else the hard return survives if its margin
+  is >= 1 (gradually near the threshold, see ``SensorCalibration.survives``);
+  else the ray is lost. Beyond the crossover range (closed form in
+  :func:`crossover_range_m`) hard targets become fog returns or are lost, and
+  sky rays (R0 = inf) return fog too.
+
+The fog return is reported at the waveform peak minus ``c tau / 2`` (the
+offset that makes a hard target's peak read its true range; Hahner's code
+loads the unshifted table, 3 m further out) plus Hahner's range noise
+"v4", ``range_spread_m * Beta(2, 20)``, kept in front of the target. With
+the defaults this is 1.5-1.7 m plus on average 0.91 m; 99 % of fog returns
+lie within 1.5-4.5 m of the sensor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from sim.scan import InputError, RangeImage, Source
+from weather.context import SensorCalibration, WeatherContext
+from weather.params import ModelParams, param
+from weather.returns import Returns, on_image
+
+SPEED_OF_LIGHT_M_S = 299_792_458.0
+#: Koschmieder's constant: visibility is where transmittance falls to 5 %.
+LN20 = math.log(20.0)
+#: Lambertian reflectivity Hahner et al. give every hard target (fog_simulation.py).
+HAHNER_GAMMA = 1e-6
+#: Soft-target gain that reproduces Hahner's soft/hard ratio for intensity 1.
+HAHNER_BACKSCATTER_GAIN = 2.0 / (SPEED_OF_LIGHT_M_S * HAHNER_GAMMA)
+#: Lidar ratio alpha / beta implied by Hahner's beta = 0.046 / MOR.
+HAHNER_LIDAR_RATIO_SR = LN20 / 0.046
+
+_TABLE_STEP_M = 0.01
+
+
+@dataclass(frozen=True)
+class FogParams(ModelParams):
+    """Fog parameters (Hahner et al. 2021 defaults)."""
+
+    model = "fog"
+    summary = "fog: attenuation, backscatter returns near the sensor (Hahner et al. ICCV 2021)"
+
+    visibility_m: float = param(
+        100.0,
+        "m",
+        "meteorological optical range (Koschmieder); inf = clear",
+        low=0,
+        low_open=True,
+        aliases=("visibility", "mor_m"),
+    )
+    backscatter_gain: float = param(
+        HAHNER_BACKSCATTER_GAIN,
+        "1",
+        "soft-target power relative to the Rasshofer model (default: Hahner's calibration)",
+        low=0,
+        high=100,
+    )
+    fluctuation_sigma: float = param(
+        0.5, "1", "log-normal sigma of the backscatter power (patchy fog)", low=0, high=3
+    )
+    lidar_ratio_sr: float = param(
+        HAHNER_LIDAR_RATIO_SR,
+        "sr",
+        "extinction / backscatter ratio alpha / beta",
+        low=1,
+        high=1000,
+    )
+    pulse_half_width_ns: float = param(
+        20.0, "ns", "half-power width tau of the sin^2 pulse", low=1, high=200
+    )
+    overlap_start_m: float = param(
+        0.9, "m", "range where the receiver starts to see the beam", low=0, high=50
+    )
+    overlap_full_m: float = param(
+        1.0, "m", "range of full beam overlap", low=0, low_open=True, high=50
+    )
+    range_spread_m: float = param(
+        10.0, "m", "scale of the fog return's range noise, times Beta(2, 20)", low=0, high=50
+    )
+
+    def check(self) -> None:
+        if self.overlap_full_m <= self.overlap_start_m:
+            raise InputError("fog.overlap_full_m: must be greater than fog.overlap_start_m")
+
+    def is_identity(self) -> bool:
+        return math.isinf(self.visibility_m)
+
+    @property
+    def extinction_per_m(self) -> float:
+        return extinction_per_m(self.visibility_m)
+
+    @property
+    def backscatter_per_m_sr(self) -> float:
+        return self.extinction_per_m / self.lidar_ratio_sr
+
+
+def extinction_per_m(visibility_m: float) -> float:
+    """Koschmieder extinction ``alpha = ln(20) / visibility`` (1/m); 0 for infinite visibility."""
+    return 0.0 if math.isinf(visibility_m) else LN20 / visibility_m
+
+
+@dataclass(frozen=True)
+class SoftTargetTable:
+    """The soft-target integral and its peak range as functions of the hard range.
+
+    Attributes
+    ----------
+    hard_range_m : ndarray, shape (n,)
+        Grid of hard-target ranges R0; beyond the last value both columns are flat.
+    integral_s_m2 : ndarray, shape (n,)
+        ``max_R I(R; R0)`` in s/m^2.
+    peak_range_m : ndarray, shape (n,)
+        Reported range of that maximum (waveform peak minus c tau / 2), <= R0.
+    """
+
+    hard_range_m: np.ndarray
+    integral_s_m2: np.ndarray
+    peak_range_m: np.ndarray
+
+    @property
+    def plateau_s_m2(self) -> float:
+        """The integral for distant targets and sky rays."""
+        return float(self.integral_s_m2[-1])
+
+    @property
+    def plateau_peak_m(self) -> float:
+        return float(self.peak_range_m[-1])
+
+
+@lru_cache(maxsize=64)
+def soft_target_table(
+    alpha_per_m: float,
+    pulse_half_width_ns: float = 20.0,
+    overlap_start_m: float = 0.9,
+    overlap_full_m: float = 1.0,
+) -> SoftTargetTable:
+    """Tabulate the soft-target integral once per extinction and sensor pulse.
+
+    Writing the time integral over the scatterer range r turns it into a
+    convolution, ``I(R; R0) = (2 / c) sum_r k(R - r) g(r) [r < R0] dr`` with
+    the pulse ``k(u) = sin^2(pi u / (c tau))`` on [0, c tau] and
+    ``g(r) = exp(-2 alpha r) xi(r) / r^2``. Targets beyond the untruncated
+    peak do not change the peak, so only R0 up to it needs the truncated sums
+    (a cumulative sum over r for every R).
+
+    Returns
+    -------
+    SoftTargetTable
+    """
+    dr = _TABLE_STEP_M
+    pulse_m = SPEED_OF_LIGHT_M_S * pulse_half_width_ns * 1e-9
+    r = (np.arange(int((overlap_full_m + pulse_m + 30.0) / dr)) + 0.5) * dr
+    overlap = np.clip((r - overlap_start_m) / (overlap_full_m - overlap_start_m), 0.0, 1.0)
+    g = np.exp(-2.0 * alpha_per_m * r) * overlap / r**2
+    kernel = np.sin(np.pi * np.arange(int(pulse_m / dr) + 1) * dr / pulse_m) ** 2
+    scale = 2.0 / SPEED_OF_LIGHT_M_S * dr
+    waveform = np.convolve(g, kernel)[: len(r)] * scale
+    peak = int(np.argmax(waveform))
+
+    # Truncated targets R0 = r[j] + dr/2 < r[peak]: rows R, columns r.
+    rows = np.arange(peak + len(kernel))
+    lag = rows[:, None] - np.arange(peak)[None, :]
+    inside = (lag >= 0) & (lag < len(kernel))
+    terms = np.where(inside, kernel[np.clip(lag, 0, len(kernel) - 1)], 0.0) * g[None, :peak]
+    truncated = np.cumsum(terms, axis=1) * scale  # [R, j]: scatterers r[0..j]
+    hard = np.append(r[:peak] + dr / 2, r[peak])
+    integral = np.append(truncated.max(axis=0), waveform[peak])
+    peak_r = np.append(r[truncated.argmax(axis=0)], r[peak]) - pulse_m / 2
+    return SoftTargetTable(hard, integral, np.clip(peak_r, 0.0, hard))
+
+
+def _table(params: FogParams) -> SoftTargetTable:
+    return soft_target_table(
+        params.extinction_per_m,
+        params.pulse_half_width_ns,
+        params.overlap_start_m,
+        params.overlap_full_m,
+    )
+
+
+def soft_power_scale(params: FogParams) -> float:
+    """Factor turning the integral (s/m^2) into soft-target power (intensity / R^2 units)."""
+    return (
+        params.backscatter_gain * math.pi * SPEED_OF_LIGHT_M_S / 2.0 * params.backscatter_per_m_sr
+    )
+
+
+def median_fog_margin(params: FogParams, sensor: SensorCalibration) -> float:
+    """Median margin of the fog return of a sky ray (or a target beyond ~5 m)."""
+    if params.is_identity():
+        return 0.0
+    return soft_power_scale(params) * _table(params).plateau_s_m2 / sensor.threshold_power_m2
+
+
+def crossover_range_m(intensity, params: FogParams, sensor: SensorCalibration) -> np.ndarray:
+    """Range beyond which fog outshines a hard target of clear-air ``intensity`` (median).
+
+    Closed form: the hard margin ``(i / rho_cal)(R_cal / R)^2 exp(-2 alpha R)``
+    equals the median fog margin ``q_fog`` at
+    ``R* = W(alpha R_cal sqrt(i / (rho_cal q_fog))) / alpha`` (Lambert W).
+    Whether the ray then returns fog or nothing depends on ``q_fog >= 1``;
+    compare :meth:`SensorCalibration.range_at_margin` with margin 1 for the
+    hard target's own detection limit.
+    """
+    q_fog = median_fog_margin(params, sensor)
+    if q_fog == 0.0:
+        return np.full(np.shape(intensity), np.inf)
+    return sensor.range_at_margin(intensity, params.extinction_per_m, q_fog)
+
+
+def transform(
+    returns: Returns,
+    image: RangeImage,
+    params: FogParams,
+    rng: np.random.Generator,
+    context: WeatherContext,
+) -> Returns:
+    """Array-level fog (see the module docstring); the input arrays are not modified."""
+    if params.is_identity():
+        return returns
+    sensor = context.sensor
+    alpha = np.float32(params.extinction_per_m)
+    table = _table(params)
+    r0 = returns.range_m
+    two_way = np.exp(np.float32(-2.0) * alpha * r0)  # 0 for sky rays
+    q_clear = sensor.clear_margin(returns.intensity, r0)
+    q_hard = q_clear * two_way
+    q_fog_median = (soft_power_scale(params) / sensor.threshold_power_m2) * np.interp(
+        r0, table.hard_range_m, table.integral_s_m2
+    ).astype(np.float32)
+    q_fog = q_fog_median * np.exp(
+        np.float32(params.fluctuation_sigma) * rng.standard_normal(r0.shape, dtype=np.float32)
+    )
+    fog = (q_fog >= 1.0) & (q_fog > q_hard)
+    hard = ~fog & (returns.source != Source.NONE)
+    lost = hard.copy()
+    lost[hard] = ~sensor.survives(
+        q_clear[hard], two_way[hard], rng.random(r0.shape, dtype=np.float32)[hard]
+    )
+
+    r_fog = r0[fog]
+    peak = np.interp(r_fog, table.hard_range_m, table.peak_range_m)
+    spread = np.minimum(params.range_spread_m, r_fog - peak)
+    fog_range = (peak + spread * rng.beta(2.0, 20.0, size=len(r_fog))).astype(np.float32)
+    fog_intensity = sensor.intensity_of(
+        q_fog[fog] * np.float32(sensor.threshold_power_m2), fog_range
+    )
+
+    out = returns.copy()
+    out.intensity[...] = returns.intensity * two_way
+    out.set(fog, fog_range, fog_intensity, Source.FOG)
+    out.drop(lost)
+    return out
+
+
+def fog(
+    image: RangeImage, params: FogParams, rng: np.random.Generator, context: WeatherContext
+) -> RangeImage:
+    """Fog on one sweep; returns a new range image (the input is untouched).
+
+    Parameters
+    ----------
+    image : RangeImage
+        Shape (B, A); misses (range inf) can return fog.
+    params : FogParams
+    rng : numpy.random.Generator
+        Draws B * A normals (fluctuation), B * A uniforms (detection) and one
+        Beta per fog return.
+    context : WeatherContext
+        Only ``context.sensor`` is used.
+    """
+    return on_image(transform, image, params, rng, context)

@@ -1,0 +1,111 @@
+"""Sensor faults: range noise, random dropout, a dead beam and crosstalk.
+
+These are the sensor's own imperfections, applied last (after the weather):
+
+* range noise: Gaussian, ``range_sigma_m``, added to every return (the
+  sensor model's own ``range_noise_m`` is already in its output, so this is
+  extra noise, e.g. a degraded unit); returns pushed below the sensor's
+  minimum range are dropped;
+* dropout: each return is lost with probability ``dropout_fraction``
+  (CARLA's ``dropoff_general_rate`` is the same idea);
+* dead beam: every return of beam ``dead_beam`` (row index of the range
+  image, -1 for none) is lost;
+* crosstalk: with probability ``crosstalk_fraction`` a ray receives a pulse
+  from another lidar at a uniform random range within the sensor's range,
+  with intensity uniform on [0, ``crosstalk_intensity``]; as the first pulse
+  to arrive it replaces a farther return (a heuristic, no published model).
+  Crosstalk returns are labelled NOISE.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.scan import InputError, RangeImage, Source
+from weather.context import WeatherContext
+from weather.params import ModelParams, param
+from weather.returns import Returns, on_image
+
+
+@dataclass(frozen=True)
+class NoiseParams(ModelParams):
+    """Sensor-fault parameters (all zero: no effect)."""
+
+    model = "noise"
+    summary = "noise: sensor faults (range noise, dropout, a dead beam, crosstalk)"
+
+    range_sigma_m: float = param(0.02, "m", "extra Gaussian range noise (1 sigma)", low=0, high=5)
+    dropout_fraction: float = param(
+        0.005, "1", "probability that a return is lost", low=0, high=1, aliases=("dropout",)
+    )
+    dead_beam: int = param(
+        -1, "", "beam (row) that returns nothing; -1 = none", low=-1, high=1023, integer=True
+    )
+    crosstalk_fraction: float = param(
+        0.0,
+        "1",
+        "probability that a ray receives another lidar's pulse",
+        low=0,
+        high=1,
+        aliases=("crosstalk",),
+    )
+    crosstalk_intensity: float = param(
+        0.1, "1", "largest intensity of a crosstalk return", low=0, high=1
+    )
+
+    def is_identity(self) -> bool:
+        return (
+            self.range_sigma_m == 0
+            and self.dropout_fraction == 0
+            and self.dead_beam < 0
+            and self.crosstalk_fraction == 0
+        )
+
+
+def transform(
+    returns: Returns,
+    image: RangeImage,
+    params: NoiseParams,
+    rng: np.random.Generator,
+    context: WeatherContext,
+) -> Returns:
+    """Array-level sensor faults (see the module docstring)."""
+    if params.is_identity():
+        return returns
+    if params.dead_beam >= image.shape[0]:
+        raise InputError(
+            f"noise.dead_beam: {params.dead_beam} is outside this sensor's beams "
+            f"[-1, {image.shape[0] - 1}]"
+        )
+    sensor = context.sensor
+    shape = returns.range_m.shape
+    out = returns.copy()
+
+    # Dropout and jitter are drawn for every ray, and crosstalk last, so that
+    # changing one fault does not shift the others' random numbers.
+    u_drop = rng.random(shape, dtype=np.float32)
+    jitter = rng.standard_normal(shape, dtype=np.float32)
+    if params.crosstalk_fraction > 0:
+        talk = rng.random(shape, dtype=np.float32) < params.crosstalk_fraction
+        n = int(talk.sum())
+        talk_range = rng.uniform(sensor.min_range_m, sensor.max_range_m, n).astype(np.float32)
+        talk_intensity = params.crosstalk_intensity * rng.random(n, dtype=np.float32)
+        closer = talk_range < returns.range_m[talk]
+        talk[talk] = closer
+        out.set(talk, talk_range[closer], talk_intensity[closer], Source.NOISE)
+    hit = out.source != Source.NONE
+    out.range_m[hit] += np.float32(params.range_sigma_m) * jitter[hit]
+    lost = hit & ((u_drop < params.dropout_fraction) | (out.range_m < sensor.min_range_m))
+    if params.dead_beam >= 0:
+        lost[params.dead_beam] = hit[params.dead_beam]
+    out.drop(lost)
+    return out
+
+
+def noise(
+    image: RangeImage, params: NoiseParams, rng: np.random.Generator, context: WeatherContext
+) -> RangeImage:
+    """Sensor faults on one sweep; returns a new range image (``context.sensor`` is used)."""
+    return on_image(transform, image, params, rng, context)

@@ -1,0 +1,169 @@
+"""Per-ray returns as plain arrays, and the bookkeeping of what an effect did.
+
+The models transform :class:`Returns` (the four per-ray arrays of a range
+image) so that a chain of effects builds and validates one
+:class:`~sim.scan.RangeImage` at the end instead of one per effect.
+
+Bookkeeping: every ray of a sweep is in exactly one cell of a 9 x 9 matrix
+``transitions[source_before, source_after]`` (source codes of
+:class:`~sim.scan.Source`). From it, per effect:
+
+* kept: a return whose source did not change (its range or intensity may have),
+* moved: a return converted into another source (clutter in front of it),
+* dropped: a return that became no return,
+* new: a ray without a return that got one (fog or rain from the sky),
+* empty: a ray without a return before and after,
+
+and ``kept + moved + dropped + new + empty`` is the number of rays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from sim.scan import SOURCE_NAMES, RangeImage, Source
+
+_N_SOURCES = len(SOURCE_NAMES)
+_NONE = int(Source.NONE)
+
+
+class Returns(NamedTuple):
+    """The per-ray return arrays of a sweep, shape (B, A) each."""
+
+    range_m: np.ndarray  # float32, inf where no return
+    intensity: np.ndarray  # float32 in [0, 1]
+    source: np.ndarray  # uint8 Source codes
+    object_id: np.ndarray  # int32, -1 for none
+
+    @classmethod
+    def of(cls, image: RangeImage) -> Returns:
+        return cls(image.range_m, image.intensity, image.source, image.object_id)
+
+    def copy(self) -> Returns:
+        """Writable copies of the four arrays (models edit these, never their input)."""
+        return Returns(*(a.copy() for a in self))
+
+    def set(self, mask: np.ndarray, range_m, intensity, source: Source, object_id=-1) -> None:
+        """In place: the rays under ``mask`` get new returns (values broadcast to the mask)."""
+        self.range_m[mask] = range_m
+        self.intensity[mask] = intensity
+        self.source[mask] = source
+        self.object_id[mask] = object_id
+
+    def drop(self, mask: np.ndarray) -> None:
+        """In place: remove the returns under ``mask``."""
+        self.set(mask, np.inf, 0.0, Source.NONE, -1)
+
+    def image(self, template: RangeImage) -> RangeImage:
+        """A new range image with these returns and the template's geometry."""
+        return template.with_returns(
+            range_m=self.range_m,
+            intensity=self.intensity,
+            source=self.source,
+            object_id=self.object_id,
+        )
+
+
+def on_image(transform, image: RangeImage, params, rng, context) -> RangeImage:
+    """Run an array-level model ``transform`` on a range image, returning a new image."""
+    return transform(Returns.of(image), image, params, rng, context).image(image)
+
+
+@dataclass(frozen=True)
+class EffectReport:
+    """What one effect did to one sweep.
+
+    Attributes
+    ----------
+    effect : str
+        The effect's name (``fog``, ``rain``, ...).
+    transitions : ndarray, shape (9, 9), int64
+        Rays per (source before, source after) pair; sums to the ray count.
+    """
+
+    effect: str
+    transitions: np.ndarray
+
+    @classmethod
+    def between(cls, effect: str, before: np.ndarray, after: np.ndarray) -> EffectReport:
+        """Account for every ray given the source arrays before and after an effect."""
+        pair = before.astype(np.intp).ravel() * _N_SOURCES + after.ravel()
+        counts = np.bincount(pair, minlength=_N_SOURCES * _N_SOURCES)
+        return cls(effect, counts.reshape(_N_SOURCES, _N_SOURCES))
+
+    @property
+    def n_rays(self) -> int:
+        return int(self.transitions.sum())
+
+    def _by(self, counts: np.ndarray) -> dict[str, int]:
+        return {SOURCE_NAMES[k]: int(c) for k, c in enumerate(counts) if c}
+
+    @property
+    def kept(self) -> dict[str, int]:
+        """Returns whose source is unchanged, per source."""
+        diag = np.diag(self.transitions).copy()
+        diag[_NONE] = 0
+        return self._by(diag)
+
+    @property
+    def moved(self) -> dict[str, int]:
+        """Returns converted into clutter, per original source."""
+        t = self.transitions.copy()
+        np.fill_diagonal(t, 0)
+        t[:, _NONE] = 0
+        t[_NONE, :] = 0
+        return self._by(t.sum(axis=1))
+
+    @property
+    def moved_to(self) -> dict[str, int]:
+        """Returns converted into clutter, per new source."""
+        t = self.transitions.copy()
+        np.fill_diagonal(t, 0)
+        t[:, _NONE] = 0
+        t[_NONE, :] = 0
+        return self._by(t.sum(axis=0))
+
+    @property
+    def dropped(self) -> dict[str, int]:
+        """Returns lost, per original source."""
+        col = self.transitions[:, _NONE].copy()
+        col[_NONE] = 0
+        return self._by(col)
+
+    @property
+    def new(self) -> dict[str, int]:
+        """Returns on rays that had none, per new source."""
+        row = self.transitions[_NONE, :].copy()
+        row[_NONE] = 0
+        return self._by(row)
+
+    @property
+    def empty(self) -> int:
+        """Rays without a return before and after."""
+        return int(self.transitions[_NONE, _NONE])
+
+    def totals(self) -> dict[str, int]:
+        """Ray counts per outcome; they sum to :attr:`n_rays`."""
+        return {
+            "kept": sum(self.kept.values()),
+            "moved": sum(self.moved.values()),
+            "dropped": sum(self.dropped.values()),
+            "new": sum(self.new.values()),
+            "empty": self.empty,
+        }
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "effect": self.effect,
+            "n_rays": self.n_rays,
+            **self.totals(),
+            "kept_by_source": self.kept,
+            "moved_by_source": self.moved,
+            "moved_to_source": self.moved_to,
+            "dropped_by_source": self.dropped,
+            "new_by_source": self.new,
+        }
