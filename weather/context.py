@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import lambertw, ndtr
+from scipy.special import lambertw
 
 from sim.scan import InputError, frozen_array
 from weather.params import ModelParams, param
@@ -122,13 +122,16 @@ class SensorCalibration(ModelParams):
     def survives(self, clear_margin: np.ndarray, loss: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Whether returns detected in clear air are still detected after a power loss.
 
-        A return's power fluctuates log-normally (sigma ``detection_sigma``)
-        around its mean; the sensor model reported it, so its fluctuation was
-        large enough in clear air. With the same fluctuation, the probability
-        it is still above threshold after the loss is
-        ``Phi(ln(q0 L) / sigma) / Phi(ln(q0) / sigma)``: 1 without loss,
-        smoothly falling for returns near the threshold. ``sigma = 0`` gives
-        the sharp threshold ``q0 L >= 1``.
+        A return's power fluctuates around its mean (speckle, noise) by a
+        log-logistic factor S whose log has standard deviation
+        ``detection_sigma`` (scale ``s = sigma sqrt(3) / pi``), so a return of
+        mean margin q is detected with probability ``D(q) = 1 / (1 + q^(-1/s))``.
+        The sensor model reported the return, so its fluctuation was large
+        enough in clear air; with the same fluctuation it is still detected
+        after the loss L with probability ``D(q0 L) / D(q0)``: 1 without loss,
+        falling smoothly for returns near the threshold. ``sigma = 0`` gives
+        the sharp threshold ``q0 L >= 1``. Probabilities within 1e-9 of 1 are
+        taken as 1.
 
         Parameters
         ----------
@@ -146,12 +149,14 @@ class SensorCalibration(ModelParams):
         margin = clear_margin * loss
         if self.detection_sigma == 0:
             return margin >= 1.0
-        # Beyond 6 sigma the ratio differs from 1 by less than 1e-9.
-        out = margin >= np.float32(math.exp(6.0 * self.detection_sigma))
-        near = ~out & (margin > 0)
-        inv = 1.0 / self.detection_sigma
-        ratio = ndtr(np.log(margin[near]) * inv) / ndtr(np.log(clear_margin[near]) * inv)
-        out[near] = u[near] < ratio
+        k = np.float32(math.pi / (math.sqrt(3.0) * self.detection_sigma))
+        # D(q) > 1 - 1e-9 once q^(-k) < 1e-9.
+        out = margin >= np.float32(1e9 ** (1.0 / k))
+        near = np.flatnonzero(~out & (margin > 0))
+        with np.errstate(over="ignore"):
+            odds_lost = np.exp(-k * np.log(margin[near]))
+            odds_lost_clear = np.exp(-k * np.log(clear_margin[near]))
+        out[near] = u[near] < (1.0 + odds_lost_clear) / (1.0 + odds_lost)
         return out
 
     def range_at_margin(self, intensity, extinction_per_m: float, margin=1.0) -> np.ndarray:

@@ -51,6 +51,7 @@ from functools import lru_cache
 import numpy as np
 
 from sim.scan import InputError, RangeImage, Source
+from weather import draws
 from weather.context import SensorCalibration, WeatherContext
 from weather.params import ModelParams, param
 from weather.returns import Returns, on_image
@@ -243,6 +244,16 @@ def crossover_range_m(intensity, params: FogParams, sensor: SensorCalibration) -
     return sensor.range_at_margin(intensity, params.extinction_per_m, q_fog)
 
 
+def _no_fog_probability(q_median, contest, scale):
+    """P(fog does not outshine ``contest``): the log-logistic CDF at ``contest / q_median``.
+
+    ``scale`` 0 is the deterministic limit (fog wins iff ``q_median > contest``).
+    """
+    with np.errstate(over="ignore", divide="ignore"):
+        odds = (q_median / contest) ** (np.float32(1.0) / scale)
+    return 1.0 / (1.0 + odds)
+
+
 def transform(
     returns: Returns,
     image: RangeImage,
@@ -254,37 +265,55 @@ def transform(
     if params.is_identity():
         return returns
     sensor = context.sensor
-    alpha = np.float32(params.extinction_per_m)
     table = _table(params)
-    r0 = returns.range_m
-    two_way = np.exp(np.float32(-2.0) * alpha * r0)  # 0 for sky rays
-    q_clear = sensor.clear_margin(returns.intensity, r0)
-    q_hard = q_clear * two_way
-    q_fog_median = (soft_power_scale(params) / sensor.threshold_power_m2) * np.interp(
-        r0, table.hard_range_m, table.integral_s_m2
-    ).astype(np.float32)
-    q_fog = q_fog_median * np.exp(
-        np.float32(params.fluctuation_sigma) * rng.standard_normal(r0.shape, dtype=np.float32)
-    )
-    fog = (q_fog >= 1.0) & (q_fog > q_hard)
-    hard = ~fog & (returns.source != Source.NONE)
-    lost = hard.copy()
-    lost[hard] = ~sensor.survives(
-        q_clear[hard], two_way[hard], rng.random(r0.shape, dtype=np.float32)[hard]
-    )
+    flat = returns.flat()
+    n = flat.range_m.size
+    # One uniform per ray whatever the parameters (common random numbers across
+    # visibilities) decides fog against the target and, rescaled, detection.
+    u = draws.uniform(rng, n)
+    scale = np.float32(params.fluctuation_sigma * math.sqrt(3.0) / math.pi)
+    plateau = np.float32(soft_power_scale(params) * table.plateau_s_m2 / sensor.threshold_power_m2)
 
-    r_fog = r0[fog]
-    peak = np.interp(r_fog, table.hard_range_m, table.peak_range_m)
-    spread = np.minimum(params.range_spread_m, r_fog - peak)
-    fog_range = (peak + spread * rng.beta(2.0, 20.0, size=len(r_fog))).astype(np.float32)
-    fog_intensity = sensor.intensity_of(
-        q_fog[fog] * np.float32(sensor.threshold_power_m2), fog_range
-    )
+    is_hit = flat.source != Source.NONE
+    r0 = flat.range_m
+    two_way = np.exp(np.float32(-2.0 * params.extinction_per_m) * r0)  # 0 for sky rays
+    q_clear = sensor.clear_margin(flat.intensity, r0)
+    contest = np.maximum(q_clear * two_way, np.float32(1.0))
+    # Fog beats a target with probability below 1e-9 beyond this margin.
+    candidate = np.flatnonzero(contest < plateau * np.float32(1e9 ** float(scale)))
+    r_cand = r0[candidate]
+    q_median = np.full(len(candidate), plateau, dtype=np.float32)
+    near = np.flatnonzero(r_cand < table.hard_range_m[-1])
+    q_median[near] *= (
+        np.interp(r_cand[near], table.hard_range_m, table.integral_s_m2) / table.plateau_s_m2
+    ).astype(np.float32)
+    u_cand = u[candidate]
+    threshold = _no_fog_probability(q_median, contest[candidate], scale)
+    wins = u_cand >= threshold
+    fog_rays = candidate[wins]
+    # Given that fog lost, u / threshold is again uniform.
+    u_detect = u.copy()
+    u_detect[candidate] = np.where(wins, 0.0, u_cand / threshold)
+    won = np.zeros(n, dtype=bool)
+    won[fog_rays] = True
+    lost = np.flatnonzero(is_hit & ~won & ~sensor.survives(q_clear, two_way, u_detect))
+
+    fog_r0 = r0[fog_rays]
+    u_win = u_cand[wins]
+    # The fluctuation given that fog won: the log-logistic quantile of u.
+    q_fog = q_median[wins] * np.exp(scale * np.log(u_win / (1.0 - u_win)))
+    peak = np.full(len(fog_rays), table.plateau_peak_m, dtype=np.float32)
+    near = np.flatnonzero(fog_r0 < table.hard_range_m[-1])
+    peak[near] = np.interp(fog_r0[near], table.hard_range_m, table.peak_range_m)
+    spread = np.minimum(np.float32(params.range_spread_m), fog_r0 - peak)
+    fog_range = peak + spread * draws.beta_2(rng, 20.0, len(fog_rays))
+    fog_intensity = sensor.intensity_of(q_fog * np.float32(sensor.threshold_power_m2), fog_range)
 
     out = returns.copy()
-    out.intensity[...] = returns.intensity * two_way
-    out.set(fog, fog_range, fog_intensity, Source.FOG)
-    out.drop(lost)
+    o = out.flat()
+    o.intensity[...] = flat.intensity * two_way
+    o.set(fog_rays, fog_range, fog_intensity, Source.FOG)
+    o.drop(lost)
     return out
 
 
@@ -299,8 +328,8 @@ def fog(
         Shape (B, A); misses (range inf) can return fog.
     params : FogParams
     rng : numpy.random.Generator
-        Draws B * A normals (fluctuation), B * A uniforms (detection) and one
-        Beta per fog return.
+        Draws B * A uniforms (the fog and detection decisions) and one Beta
+        per fog return.
     context : WeatherContext
         Only ``context.sensor`` is used.
     """

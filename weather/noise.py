@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.scan import InputError, RangeImage, Source
+from weather import draws
 from weather.context import WeatherContext
 from weather.params import ModelParams, param
 from weather.returns import Returns, on_image
@@ -82,25 +83,28 @@ def transform(
     sensor = context.sensor
     shape = returns.range_m.shape
     out = returns.copy()
+    o = out.flat()
 
-    # Dropout and jitter are drawn for every ray, and crosstalk last, so that
-    # changing one fault does not shift the others' random numbers.
-    u_drop = rng.random(shape, dtype=np.float32)
-    jitter = rng.standard_normal(shape, dtype=np.float32)
     if params.crosstalk_fraction > 0:
-        talk = rng.random(shape, dtype=np.float32) < params.crosstalk_fraction
-        n = int(talk.sum())
-        talk_range = rng.uniform(sensor.min_range_m, sensor.max_range_m, n).astype(np.float32)
-        talk_intensity = params.crosstalk_intensity * rng.random(n, dtype=np.float32)
-        closer = talk_range < returns.range_m[talk]
-        talk[talk] = closer
-        out.set(talk, talk_range[closer], talk_intensity[closer], Source.NOISE)
-    hit = out.source != Source.NONE
-    out.range_m[hit] += np.float32(params.range_sigma_m) * jitter[hit]
-    lost = hit & ((u_drop < params.dropout_fraction) | (out.range_m < sensor.min_range_m))
+        talk = np.flatnonzero(draws.uniform(rng, shape[0] * shape[1]) < params.crosstalk_fraction)
+        talk_range = rng.uniform(sensor.min_range_m, sensor.max_range_m, len(talk))
+        talk_range = talk_range.astype(np.float32)
+        closer = np.flatnonzero(talk_range < o.range_m[talk])
+        o.set(
+            talk[closer],
+            talk_range[closer],
+            params.crosstalk_intensity * draws.uniform(rng, len(closer)),
+            Source.NOISE,
+        )
+    hit = np.flatnonzero(o.source != Source.NONE)
+    if params.range_sigma_m > 0:
+        r = o.range_m[hit] + np.float32(params.range_sigma_m) * draws.normal(rng, len(hit))
+        o.range_m[hit] = r
+        o.drop(hit[r < sensor.min_range_m])
+    if params.dropout_fraction > 0:
+        o.drop(hit[draws.uniform(rng, len(hit)) < params.dropout_fraction])
     if params.dead_beam >= 0:
-        lost[params.dead_beam] = hit[params.dead_beam]
-    out.drop(lost)
+        out.drop(params.dead_beam)
     return out
 
 

@@ -40,12 +40,14 @@ from functools import lru_cache
 import numpy as np
 
 from sim.scan import Source
+from weather import draws
 from weather.context import SensorCalibration
 from weather.returns import Returns
 
 _LOG10_P_MIN, _LOG10_P_MAX, _P_PER_DECADE = -10.0, 0.0, 20
 _R_RATIO = 1.02
 _R_MAX_M = 400.0
+_QUANTILES = 256
 
 
 @dataclass(frozen=True)
@@ -82,23 +84,42 @@ class ScatterTable:
     range_m : ndarray, shape (R,)
     expected : ndarray, shape (P, R)
         Expected number of particles returning at least p in front of R0.
-    keys : ndarray, shape (P * R,)
-        Each row of ``expected`` normalised to [0, 1], plus its row index:
-        increasing overall, for inverting all rows with one binary search.
+    fraction : ndarray, shape (P, R)
+        Each row of ``expected`` over its last value (the cumulative
+        distribution of a particle's range above p, for an endless ray).
+    quantile_m : ndarray, shape (P, Q + 1)
+        Ranges at the fractions 0, 1/Q, ..., 1 of each row.
+    endless_probability : ndarray, shape (P,), float32
+        ``1 - exp(-Lambda(p, inf))``: the scatter probability of a ray
+        without a target, an upper bound for any target range.
     """
 
     log10_power: np.ndarray
     range_m: np.ndarray
     expected: np.ndarray
-    keys: np.ndarray
+    fraction: np.ndarray
+    quantile_m: np.ndarray
+    endless_probability: np.ndarray
+
+    def _row(self, power_m2: np.ndarray) -> np.ndarray:
+        """Fractional row index of ``power_m2`` in the log-power grid."""
+        return (np.log10(power_m2) - np.float32(self.log10_power[0])) * np.float32(_P_PER_DECADE)
+
+    def _column(self, range_m: np.ndarray) -> np.ndarray:
+        """Fractional column index of ``range_m`` in the geometric range grid (clamped)."""
+        fr = np.log(np.maximum(range_m, self.range_m[0]) / self.range_m[0]) / math.log(_R_RATIO)
+        return np.minimum(fr, len(self.range_m) - 1.000001)
+
+    def bound_probability(self, power_m2: np.ndarray) -> np.ndarray:
+        """Upper bound of the scatter probability at any range (the grid row at or below p)."""
+        row = np.clip(self._row(power_m2), 0, len(self.log10_power) - 1).astype(np.intp)
+        return self.endless_probability[row]
 
     def lookup(self, power_m2: np.ndarray, range_m: np.ndarray) -> np.ndarray:
         """Bilinear interpolation of ``Lambda`` (clamped to the grid), shape of the inputs."""
         n_p, n_r = self.expected.shape
-        fp = (np.log10(power_m2) - self.log10_power[0]) * _P_PER_DECADE
-        fp = np.clip(fp, 0.0, n_p - 1.000001)
-        fr = np.log(np.maximum(range_m, self.range_m[0]) / self.range_m[0]) / math.log(_R_RATIO)
-        fr = np.clip(fr, 0.0, n_r - 1.000001)
+        fp = np.clip(self._row(power_m2), 0.0, n_p - 1.000001)
+        fr = self._column(range_m)
         ip, ir = fp.astype(np.intp), fr.astype(np.intp)
         wp, wr = fp - ip, fr - ir
         flat = self.expected.ravel()
@@ -110,26 +131,23 @@ class ScatterTable:
     def sample_range(self, power_m2: np.ndarray, range_m: np.ndarray, u: np.ndarray):
         """Ranges of particles returning at least ``power_m2`` in front of ``range_m``.
 
-        Inverts the cumulative integrand of the nearest power row at the
-        fraction ``u`` of its value at ``range_m``.
+        In the nearest power row, the fraction ``u`` of the cumulative
+        integrand up to ``range_m`` is inverted with the row's quantile table.
         """
         n_p, n_r = self.expected.shape
-        row = np.clip(
-            np.rint((np.log10(power_m2) - self.log10_power[0]) * _P_PER_DECADE), 0, n_p - 1
-        ).astype(np.intp)
-        keys = self.keys
-        fraction = np.interp(
-            np.log(np.maximum(range_m, self.range_m[0])), np.log(self.range_m), np.arange(n_r)
-        )
-        col = np.minimum(fraction.astype(np.intp), n_r - 2)
-        w = fraction - col
-        at_r0 = keys[row * n_r + col] * (1 - w) + keys[row * n_r + col + 1] * w - row
-        j = np.searchsorted(keys, row + u * at_r0)
-        j = np.clip(j, row * n_r + 1, row * n_r + n_r - 1)
-        lo, hi = keys[j - 1] - row, keys[j] - row
-        t = np.where(hi > lo, (u * at_r0 - lo) / np.maximum(hi - lo, 1e-300), 0.0)
-        r_lo, r_hi = self.range_m[j - 1 - row * n_r], self.range_m[j - row * n_r]
-        return r_lo + np.clip(t, 0.0, 1.0) * (r_hi - r_lo)
+        row = np.clip(np.rint(self._row(power_m2)), 0, n_p - 1).astype(np.intp)
+        fr = self._column(range_m)
+        col = fr.astype(np.intp)
+        w = fr - col
+        fraction = self.fraction.ravel()
+        at_r0 = fraction[row * n_r + col] * (1 - w) + fraction[row * n_r + col + 1] * w
+        n_q = self.quantile_m.shape[1] - 1
+        fq = u * at_r0 * n_q
+        iq = np.minimum(fq.astype(np.intp), n_q - 1)
+        wq = fq - iq
+        quantiles = self.quantile_m.ravel()
+        base = row * (n_q + 1) + iq
+        return quantiles[base] * (1 - wq) + quantiles[base + 1] * wq
 
 
 def threshold_diameter_mm(population: Population, divergence_rad: float, power_m2, range_m):
@@ -176,9 +194,11 @@ def scatter_table(
         ],
         axis=1,
     )
-    total = np.maximum(cumulative[:, -1:], 1e-300)
-    keys = (cumulative / total + np.arange(len(log10_p))[:, None]).ravel()
-    return ScatterTable(log10_p, r, cumulative, keys)
+    fraction = cumulative / np.maximum(cumulative[:, -1:], 1e-300)
+    levels = np.linspace(0.0, 1.0, _QUANTILES + 1)
+    quantile = np.array([np.interp(levels, row, r) for row in fraction])
+    endless = (-np.expm1(-cumulative[:, -1])).astype(np.float32)
+    return ScatterTable(log10_p, r, cumulative, fraction, quantile, endless)
 
 
 def scatter_probability(
@@ -216,55 +236,73 @@ def transform(
         Particles closer than this are not seen (bistatic overlap).
     extra_noise_m : callable
         ``(range_m, margin, clear_margin) -> sigma_m`` of the range noise added
-        to surviving hard returns, shapes (n,).
+        to surviving hard returns, shapes (n,). Noise below 0.5 mm (a quarter
+        of the HDL-32E's 2 mm range resolution) is not drawn.
     rng : numpy.random.Generator
-        Draws B * A uniforms twice, then per particle return one uniform and
-        one exponential, and per surviving return one normal.
+        Draws one uniform per ray (the scatter, then the detection decision),
+        then per particle return a uniform and an exponential, and per noisy
+        return a normal.
     sensor : SensorCalibration
 
     Returns
     -------
     Returns
     """
-    r0 = returns.range_m
-    hit = returns.source != Source.NONE
-    two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * r0)
-    q_clear = sensor.clear_margin(returns.intensity, r0)
-    q_hard = q_clear * two_way
-    p_min = np.float32(sensor.threshold_power_m2)
-    contest = np.maximum(q_hard, np.float32(1.0)) * p_min
-    u_scatter = rng.random(r0.shape, dtype=np.float32)
-    u_detect = rng.random(r0.shape, dtype=np.float32)
-
+    flat = returns.flat()
+    n = flat.range_m.size
+    u = draws.uniform(rng, n)
     table = scatter_table(population, sensor.beam_divergence_rad, blind_range_m)
-    expected = table.lookup(contest, r0)
-    scattered = u_scatter < -np.expm1(-expected)
+    p_min = np.float32(sensor.threshold_power_m2)
 
-    # The winning particle: range, diameter, power.
-    p_win, r_lim = contest[scattered], r0[scattered]
-    r_part = table.sample_range(p_win, r_lim, rng.random(len(p_win)))
+    is_hit = flat.source != Source.NONE
+    r0 = flat.range_m
+    two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * r0)  # 0 for sky rays
+    q_clear = sensor.clear_margin(flat.intensity, r0)
+    q_hard = q_clear * two_way
+    contest = np.maximum(q_hard, np.float32(1.0)) * p_min
+    # Lambda grows with the target range, so its value for an endless ray
+    # bounds it: only rays under that bound need the two-dimensional lookup.
+    bound = table.bound_probability(contest)
+    maybe = np.flatnonzero(u < bound)
+    p_scatter = (-np.expm1(-table.lookup(contest[maybe], r0[maybe]))).astype(np.float32)
+    u_maybe = u[maybe]
+    wins = u_maybe < p_scatter
+    win_rays = maybe[wins]
+    # One uniform decides both: without a particle return, u rescaled within
+    # its interval, [p, bound) or [bound, 1), is again uniform for detection.
+    u_detect = (u - bound) / (1.0 - bound)
+    u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
+    won = np.zeros(n, dtype=bool)
+    won[win_rays] = True
+    hard = is_hit & ~won
+    survive = hard & sensor.survives(q_clear, two_way, u_detect)
+    lost = np.flatnonzero(hard & ~survive)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma = extra_noise_m(r0, q_hard, q_clear)
+    noisy = np.flatnonzero(survive & (sigma >= 5e-4))
+
+    # The winning particles: range, diameter, power.
+    p_win, r_lim = contest[win_rays].astype(np.float64), r0[win_rays]
+    r_part = table.sample_range(p_win, r_lim, rng.random(len(win_rays)))
     divergence = sensor.beam_divergence_rad
     diameter = (
         np.maximum(
-            threshold_diameter_mm(population, divergence, p_win, r_part), population.min_diameter_mm
+            threshold_diameter_mm(population, divergence, p_win, r_part),
+            population.min_diameter_mm,
         )
-        + rng.standard_exponential(len(p_win)) / population.slope_per_mm
+        + draws.exponential(rng, len(win_rays)) / population.slope_per_mm
     )
-    power = particle_power_m2(population, divergence, diameter, r_part)
+    power = particle_power_m2(population, divergence, diameter, r_part).astype(np.float32)
     r_part = r_part.astype(np.float32)
 
-    hard = hit & ~scattered
-    survive = sensor.survives(q_clear[hard], two_way[hard], u_detect[hard])
-    kept = np.zeros_like(hit)
-    kept[hard] = survive
-    sigma = extra_noise_m(r0[kept], q_hard[kept], q_clear[kept])
-    noisy = r0[kept] + sigma * rng.standard_normal(int(kept.sum()), dtype=np.float32)
-
     out = returns.copy()
-    out.intensity[...] = returns.intensity * two_way
-    out.range_m[kept] = np.maximum(noisy, np.float32(sensor.min_range_m))
-    out.drop(hard & ~kept)
-    out.set(scattered, r_part, sensor.intensity_of(power.astype(np.float32), r_part), source)
+    o = out.flat()
+    o.intensity[...] = flat.intensity * two_way
+    o.range_m[noisy] = np.maximum(
+        r0[noisy] + sigma[noisy] * draws.normal(rng, len(noisy)), np.float32(sensor.min_range_m)
+    )
+    o.drop(lost)
+    o.set(win_rays, r_part, sensor.intensity_of(power, r_part), source)
     return out
 
 

@@ -12,19 +12,22 @@ nearest of these draws, since disjoint segments of a Poisson process are
 independent (overlapping volumes add their rates, which the minimum also
 reproduces).
 
-Only (ray, volume) pairs inside each volume's bounding cone are tested: for
-each beam the cone covers a contiguous azimuth interval, found by binary
-search in the beam's sorted azimuths, so the cost follows the number of rays
-that can hit something rather than rays x volumes.
+Only (ray, volume) pairs that can meet the volume's sensor-frame bounding
+box are tested: its vertical extent selects beams, its horizontal bounding
+circle an interval of columns (computed from the beam's uniform azimuth
+grid), so the cost follows the rays that can hit something rather than
+rays x volumes.
 """
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.scan import InputError, RangeImage, frozen_array
+from weather import draws
 
 
 @dataclass(frozen=True)
@@ -67,13 +70,6 @@ class Volumes:
     def __len__(self) -> int:
         return len(self.center_m)
 
-    @property
-    def bounding_radius_m(self) -> np.ndarray:
-        """Radius of a sphere around each volume's centre that contains it, shape (n,)."""
-        return np.where(
-            self.is_box, np.linalg.norm(self.half_size_m, axis=1), self.half_size_m.max(axis=1)
-        )
-
 
 @dataclass(frozen=True)
 class FirstHits:
@@ -94,32 +90,43 @@ class FirstHits:
     volume: np.ndarray
 
 
-def beam_sorted_azimuth(azimuth_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each beam's azimuths in increasing order, as one globally sorted key array.
+@dataclass(frozen=True)
+class _AzimuthGrid:
+    """Each beam's azimuths as ``start + j * step`` (mod 360), j = column."""
 
-    Parameters
-    ----------
-    azimuth_deg : ndarray, shape (B, A)
+    start_deg: np.ndarray  # (B,)
+    step_deg: np.ndarray  # (B,)
 
-    Returns
-    -------
-    keys : ndarray, shape (B * A,)
-        Azimuth wrapped to [-180, 180) plus 360 * beam: increasing overall.
-    flat_ray : ndarray, shape (B * A,), intp
-        Flat ray index of each key.
-    """
-    n_beams, n_az = azimuth_deg.shape
-    wrapped = (azimuth_deg + 180.0) % 360.0 - 180.0
-    # A spinning sensor's columns are already in cyclic order: rotate each
-    # beam to start at its smallest azimuth instead of sorting.
-    start = np.argmin(wrapped, axis=1)
-    cols = (np.arange(n_az)[None, :] + start[:, None]) % n_az
-    ordered = np.take_along_axis(wrapped, cols, axis=1)
-    if (np.diff(ordered, axis=1) < 0).any():
-        cols = np.argsort(wrapped, axis=1, kind="stable")
-        ordered = np.take_along_axis(wrapped, cols, axis=1)
-    beam = np.arange(n_beams)[:, None]
-    return (ordered + 360.0 * beam).ravel(), (cols + n_az * beam).ravel()
+    @classmethod
+    def of(cls, azimuth_deg: np.ndarray) -> _AzimuthGrid | None:
+        """The grid, or None when some beam's azimuths are not uniformly spaced."""
+        cached = _GRID_CACHE.get("grid")
+        if cached is not None and cached[0]() is azimuth_deg:
+            return cached[1]
+        grid = cls._fit(azimuth_deg)
+        _GRID_CACHE["grid"] = (weakref.ref(azimuth_deg), grid)
+        return grid
+
+    @classmethod
+    def _fit(cls, azimuth_deg: np.ndarray) -> _AzimuthGrid | None:
+        n_az = azimuth_deg.shape[1]
+        if n_az < 2:
+            return None
+        start = azimuth_deg[:, 0]
+        step = (azimuth_deg[:, 1] - start) % 360.0
+        if not np.allclose(step * n_az, 360.0, rtol=0, atol=1e-6 * n_az):
+            return None
+        deviation = np.diff(azimuth_deg, axis=1) - step[:, None]
+        odd = np.flatnonzero(np.abs(deviation) > 1e-6)
+        # Only the wrap from +180 to -180 (one per beam) may deviate, by -360.
+        if np.abs(deviation.ravel()[odd] + 360.0).max(initial=0.0) > 1e-6:
+            return None
+        return cls(start, step)
+
+
+# The last grid checked, keyed by its (read-only) azimuth array: vegetation
+# and spray look at the same sweep.
+_GRID_CACHE: dict = {}
 
 
 def _local_frames(volumes: Volumes, world_to_sensor: np.ndarray):
@@ -134,75 +141,91 @@ def _local_frames(volumes: Volumes, world_to_sensor: np.ndarray):
     return volumes.center_m @ rot.T + shift, axes_world @ rot.T
 
 
+def _aabb_half(axes: np.ndarray, half: np.ndarray, is_box: np.ndarray) -> np.ndarray:
+    """Half extents (n, 3) of each volume's axis-aligned box in the sensor frame."""
+    spread = axes * half[:, :, None]  # row j: local axis j scaled by its half size
+    return np.where(is_box[:, None], np.abs(spread).sum(axis=1), np.sqrt((spread**2).sum(axis=1)))
+
+
 def _candidate_pairs(
-    image: RangeImage, center: np.ndarray, radius: np.ndarray
+    image: RangeImage, center: np.ndarray, extent: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(flat ray, volume) pairs whose ray lies in the volume's bounding cone."""
-    dist = np.linalg.norm(center, axis=1)
-    inside = radius >= dist
-    half = np.where(inside, np.pi, np.arcsin(np.minimum(radius / np.maximum(dist, 1e-9), 1.0)))
-    el_c = np.arcsin(np.clip(center[:, 2] / np.maximum(dist, 1e-9), -1.0, 1.0))
+    """(flat ray, volume) pairs whose ray can meet the volume's bounding box.
+
+    Each volume's sensor-frame bounding box gives an elevation interval
+    (its vertical extent over its horizontal distances) and an azimuth
+    interval (the horizontal bounding circle); a beam inside the elevation
+    interval contributes the columns inside the azimuth interval.
+    """
+    n_beams, n_az = image.shape
+    dist = np.hypot(center[:, 0], center[:, 1])
+    radius = np.hypot(extent[:, 0], extent[:, 1])
+    around = radius >= dist  # the sensor is inside the bounding cylinder
+    near_xy = np.where(around, 1e-6, dist - radius)
+    far_xy = dist + radius
+    z_lo, z_hi = center[:, 2] - extent[:, 2], center[:, 2] + extent[:, 2]
+    el_lo = np.degrees(np.arctan2(z_lo, np.where(z_lo >= 0, far_xy, near_xy)))
+    el_hi = np.degrees(np.arctan2(z_hi, np.where(z_hi >= 0, near_xy, far_xy)))
+    width = np.where(
+        around, 180.0, np.degrees(np.arcsin(np.minimum(radius / np.maximum(dist, 1e-9), 1.0)))
+    )
     az_c = np.degrees(np.arctan2(center[:, 1], center[:, 0]))
-    el_b = np.radians(image.elevation_deg)
 
-    # Beams whose elevation lies within each cone.
-    beam, vol = np.nonzero(np.abs(el_b[:, None] - el_c[None, :]) <= half[None, :])
-    e, ec, h = el_b[beam], el_c[vol], half[vol]
-    # Azimuth half-width of the cone at this beam's elevation (spherical cap).
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = (np.cos(h) - np.sin(e) * np.sin(ec)) / (np.cos(e) * np.cos(ec))
-    width = np.where(inside[vol] | (x <= -1.0), 180.0, np.degrees(np.arccos(np.clip(x, -1, 1))))
-    lo = (az_c[vol] - width + 180.0) % 360.0 - 180.0
-    hi = lo + 2.0 * width
-    # Split intervals that wrap past +180 deg into two.
-    wraps = hi > 180.0
-    seg_beam = np.concatenate([beam, beam[wraps]])
-    seg_vol = np.concatenate([vol, vol[wraps]])
-    seg_lo = np.concatenate([lo, np.full(wraps.sum(), -180.0)])
-    seg_hi = np.concatenate([np.minimum(hi, 180.0), hi[wraps] - 360.0])
-
-    keys, flat_ray = beam_sorted_azimuth(image.azimuth_deg)
-    offset = 360.0 * seg_beam
-    start = np.searchsorted(keys, seg_lo + offset, side="left")
-    stop = np.searchsorted(keys, seg_hi + offset, side="right")
-    stop = np.maximum(stop, start)
-    # A full-circle interval of one beam must not run into the next beam.
-    stop = np.minimum(stop, (seg_beam + 1) * image.shape[1])
-    lengths = stop - start
-    pos = np.arange(lengths.sum()) + np.repeat(start - (np.cumsum(lengths) - lengths), lengths)
-    return flat_ray[pos], np.repeat(seg_vol, lengths)
+    el = image.elevation_deg[:, None]
+    beam, vol = np.nonzero((el >= el_lo - 1e-9) & (el <= el_hi + 1e-9))
+    grid = _AzimuthGrid.of(image.azimuth_deg)
+    if grid is None:
+        # Irregular azimuths: test every column of the candidate beams.
+        first = np.zeros(len(beam), dtype=np.intp)
+        count = np.full(len(beam), n_az, dtype=np.intp)
+    else:
+        step = grid.step_deg[beam]
+        offset = (az_c[vol] - width[vol] - grid.start_deg[beam]) % 360.0
+        first = np.ceil(offset / step - 1e-9).astype(np.intp)
+        last = np.floor((offset + 2.0 * width[vol]) / step + 1e-9).astype(np.intp)
+        count = np.clip(last - first + 1, 0, n_az)
+    total = int(count.sum())
+    k = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+    column = (np.repeat(first, count) + k) % n_az
+    return np.repeat(beam, count) * n_az + column, np.repeat(vol, count)
 
 
-def _entry_exit(origin: np.ndarray, direction: np.ndarray, half: np.ndarray, is_box: np.ndarray):
-    """Ray parameters where each ray enters and leaves its volume (local frame).
+def _box_entry_exit(origin, direction, half):
+    """Slab intersection of rays with boxes centred at 0 in their frame.
 
     Parameters
     ----------
-    origin, direction, half : ndarray, shape (k, 3)
-        Ray origin and direction in the volume's frame, and its half sizes.
-    is_box : ndarray, shape (k,), bool
+    origin, direction, half : tuple of 3 ndarray, shape (k,)
+        Per-axis components of the ray origin, direction and half sizes.
 
     Returns
     -------
     t_in, t_out : ndarray, shape (k,)
         ``t_out <= t_in`` where the ray misses.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # Box: slab intersection.
-        t1 = (-half - origin) / direction
-        t2 = (half - origin) / direction
-        box_in = np.nanmax(np.minimum(t1, t2), axis=1)
-        box_out = np.nanmin(np.maximum(t1, t2), axis=1)
-        # Ellipsoid: unit sphere after scaling by the semi-axes.
-        o, d = origin / half, direction / half
-        a = np.einsum("ij,ij->i", d, d)
-        b = np.einsum("ij,ij->i", o, d)
-        c = np.einsum("ij,ij->i", o, o) - 1.0
-        root = np.sqrt(np.maximum(b * b - a * c, 0.0))
-        miss = b * b - a * c <= 0.0
-        ell_in = np.where(miss, np.inf, (-b - root) / a)
-        ell_out = np.where(miss, -np.inf, (-b + root) / a)
-    return np.where(is_box, box_in, ell_in), np.where(is_box, box_out, ell_out)
+    t_in = t_out = None
+    for o, d, h in zip(origin, direction, half, strict=True):
+        inv = 1.0 / np.where(d == 0, np.float32(1e-30), d)
+        t1, t2 = (-h - o) * inv, (h - o) * inv
+        lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+        t_in = lo if t_in is None else np.maximum(t_in, lo)
+        t_out = hi if t_out is None else np.minimum(t_out, hi)
+    return t_in, t_out
+
+
+def _ellipsoid_entry_exit(origin, direction, half):
+    """Intersection with ellipsoids (semi-axes ``half``); arguments as :func:`_box_entry_exit`."""
+    o = [oi / h for oi, h in zip(origin, half, strict=True)]
+    d = [di / h for di, h in zip(direction, half, strict=True)]
+    a = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    b = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
+    c = o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - 1.0
+    disc = b * b - a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    miss = disc <= 0
+    t_in = np.where(miss, np.float32(np.inf), (-b - root) / a)
+    t_out = np.where(miss, np.float32(-np.inf), (-b + root) / a)
+    return t_in, t_out
 
 
 def first_hits(
@@ -236,34 +259,43 @@ def first_hits(
     extinction = np.asarray(extinction_per_m, dtype=np.float64)
     reach = float(np.max(stop_m)) if stop_m.size else 0.0
     center, axes = _local_frames(volumes, world_to_sensor)
-    radius = volumes.bounding_radius_m
-    near = (extinction > 0) & (np.linalg.norm(center, axis=1) - radius < reach)
-    empty = FirstHits(np.zeros(0, np.intp), np.zeros(0, np.float32), np.zeros(0, np.intp))
-    if not near.any():
-        return empty
+    extent = _aabb_half(axes, volumes.half_size_m, volumes.is_box)
+    near = (extinction > 0) & (
+        np.linalg.norm(center, axis=1) - np.linalg.norm(extent, axis=1) < reach
+    )
     index = np.flatnonzero(near)
-    ray, vol = _candidate_pairs(image, center[index], radius[index])
+    ray, vol = _candidate_pairs(image, center[index], extent[index])
     vol = index[vol]
-    if not len(ray):
-        return empty
 
+    # Ray directions, and everything in each volume's frame, as float32 components.
     n_az = image.shape[1]
-    el = np.radians(image.elevation_deg)[ray // n_az]
-    az = np.radians(image.azimuth_deg.ravel()[ray])
-    direction = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1)
-    local_axes = axes[vol]
-    origin = np.einsum("kij,kj->ki", local_axes, -center[vol])
-    local_dir = np.einsum("kij,kj->ki", local_axes, direction)
-    t_in, t_out = _entry_exit(origin, local_dir, volumes.half_size_m[vol], volumes.is_box[vol])
-    t_in = np.maximum(t_in, 0.0)
+    el = np.radians(image.elevation_deg).astype(np.float32)
+    beam = ray // n_az
+    az = np.radians(image.azimuth_deg.ravel()[ray]).astype(np.float32)
+    cos_el = np.cos(el)[beam]
+    direction = (cos_el * np.cos(az), cos_el * np.sin(az), np.sin(el)[beam])
+    axes32 = axes.astype(np.float32)
+    origin_all = np.einsum("vij,vj->vi", axes32, -center.astype(np.float32))
+    origin = tuple(origin_all[:, j][vol] for j in range(3))
+    local = tuple(sum(axes32[:, j, k][vol] * direction[k] for k in range(3)) for j in range(3))
+    half = tuple(volumes.half_size_m[:, j].astype(np.float32)[vol] for j in range(3))
+
+    t_in = np.empty(len(ray), dtype=np.float32)
+    t_out = np.empty(len(ray), dtype=np.float32)
+    box = volumes.is_box[vol]
+    for shape, solve in ((box, _box_entry_exit), (~box, _ellipsoid_entry_exit)):
+        pick = np.flatnonzero(shape)
+        t_in[pick], t_out[pick] = solve(*(tuple(c[pick] for c in x) for x in (origin, local, half)))
+    t_in = np.maximum(t_in, np.float32(0.0))
     t_out = np.minimum(t_out, stop_m.ravel()[ray])
-    crossing = t_out > t_in
+    crossing = np.flatnonzero(t_out > t_in)
     ray, vol, t_in, t_out = ray[crossing], vol[crossing], t_in[crossing], t_out[crossing]
-    depth = t_in + rng.standard_exponential(len(ray)) / extinction[vol]
-    hit = depth < t_out
+    depth = t_in + draws.exponential(rng, len(ray)) / extinction[vol].astype(np.float32)
+    hit = np.flatnonzero(depth < t_out)
     ray, vol, depth = ray[hit], vol[hit], depth[hit]
-    order = np.lexsort((depth, ray))
-    ray, vol, depth = ray[order], vol[order], depth[order]
-    first = np.ones(len(ray), dtype=bool)
-    first[1:] = ray[1:] != ray[:-1]
-    return FirstHits(ray[first], depth[first].astype(np.float32), vol[first])
+    # The nearest hit of each ray.
+    nearest = np.full(stop_m.size, np.inf, dtype=np.float32)
+    np.minimum.at(nearest, ray, depth)
+    first = np.flatnonzero(depth == nearest[ray])
+    ray, keep = np.unique(ray[first], return_index=True)
+    return FirstHits(ray, depth[first][keep], vol[first][keep])

@@ -42,6 +42,10 @@ class Returns(NamedTuple):
     def of(cls, image: RangeImage) -> Returns:
         return cls(image.range_m, image.intensity, image.source, image.object_id)
 
+    def flat(self) -> Returns:
+        """The same arrays as 1-D views, shape (B * A,)."""
+        return Returns(*(a.reshape(-1) for a in self))
+
     def copy(self) -> Returns:
         """Writable copies of the four arrays (models edit these, never their input)."""
         return Returns(*(a.copy() for a in self))
@@ -88,11 +92,39 @@ class EffectReport:
     transitions: np.ndarray
 
     @classmethod
-    def between(cls, effect: str, before: np.ndarray, after: np.ndarray) -> EffectReport:
-        """Account for every ray given the source arrays before and after an effect."""
-        pair = before.astype(np.intp).ravel() * _N_SOURCES + after.ravel()
-        counts = np.bincount(pair, minlength=_N_SOURCES * _N_SOURCES)
-        return cls(effect, counts.reshape(_N_SOURCES, _N_SOURCES))
+    def between(
+        cls,
+        effect: str,
+        before: np.ndarray,
+        after: np.ndarray,
+        before_counts: np.ndarray | None = None,
+    ) -> EffectReport:
+        """Account for every ray given the source arrays before and after an effect.
+
+        Parameters
+        ----------
+        effect : str
+        before, after : ndarray, shape (B, A), uint8
+            Source codes.
+        before_counts : ndarray, shape (9,), optional
+            ``bincount(before)`` if known (the previous report's
+            :attr:`after_counts`), to count only the rays that changed.
+        """
+        b, a = before.ravel(), after.ravel()
+        if before_counts is None:
+            before_counts = np.bincount(b, minlength=_N_SOURCES)
+        changed = np.flatnonzero(b != a)
+        b_changed = b[changed].astype(np.intp)
+        pairs = np.bincount(b_changed * _N_SOURCES + a[changed], minlength=_N_SOURCES**2)
+        transitions = pairs.reshape(_N_SOURCES, _N_SOURCES)
+        stayed = before_counts - np.bincount(b_changed, minlength=_N_SOURCES)
+        transitions[np.diag_indices(_N_SOURCES)] += stayed
+        return cls(effect, transitions)
+
+    @property
+    def after_counts(self) -> np.ndarray:
+        """Rays per source after the effect, shape (9,)."""
+        return self.transitions.sum(axis=0)
 
     @property
     def n_rays(self) -> int:

@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sim.scan import InputError, RangeImage
+from sim.scan import SOURCE_NAMES, InputError, RangeImage
 from weather import fog, noise, rain, snow, vegetation
 from weather.context import WeatherContext
 from weather.params import ModelParams, describe_value, valid_range_text
@@ -341,11 +341,17 @@ def apply_weather(
         raise InputError("apply_weather: context must be a weather.context.WeatherContext")
     root = _root_seed(seed)
     returns = Returns.of(image)
+    counts = np.bincount(image.source.ravel(), minlength=len(SOURCE_NAMES))
+    before = counts
     reports = []
     for name, params in spec.effects():
         rng = np.random.default_rng(effect_seed(root, name))
         after = MODELS[name].transform(returns, image, params, rng, context)
-        reports.append(EffectReport.between(name, returns.source, after.source))
-        returns = after
-    out = returns.image(image)
-    return WeatherResult(out, tuple(reports), image.source_counts(), out.source_counts())
+        report = EffectReport.between(name, returns.source, after.source, counts)
+        reports.append(report)
+        returns, counts = after, report.after_counts
+    return WeatherResult(returns.image(image), tuple(reports), _named(before), _named(counts))
+
+
+def _named(counts: np.ndarray) -> dict[str, int]:
+    return {SOURCE_NAMES[k]: int(c) for k, c in enumerate(counts) if c}
