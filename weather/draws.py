@@ -42,3 +42,14 @@ def beta_2(rng: np.random.Generator, b: float, n: int) -> np.ndarray:
     """
     u1, u2 = uniform(rng, n), uniform(rng, n)
     return -np.expm1(np.log1p(-u1) / np.float32(b + 1) + np.log1p(-u2) / np.float32(b))
+
+
+def bernoulli_subset(rng: np.random.Generator, n: int, p: float) -> np.ndarray:
+    """Indices in [0, n) each kept independently with probability p, sorted.
+
+    For small p, a Binomial(n, p) number of distinct indices drawn without
+    replacement is the same process and draws a few numbers instead of n.
+    """
+    if p > 0.1:
+        return np.flatnonzero(uniform(rng, n) < p)
+    return np.sort(rng.choice(n, rng.binomial(n, p), replace=False))

@@ -301,7 +301,9 @@ def transform(
     fog_r0 = r0[fog_rays]
     u_win = u_cand[wins]
     # The fluctuation given that fog won: the log-logistic quantile of u.
-    q_fog = q_median[wins] * np.exp(scale * np.log(u_win / (1.0 - u_win)))
+    q_fog = q_median[wins]
+    if scale > 0:
+        q_fog = q_fog * np.exp(scale * np.log(u_win / (1.0 - u_win)))
     peak = np.full(len(fog_rays), table.plateau_peak_m, dtype=np.float32)
     near = np.flatnonzero(fog_r0 < table.hard_range_m[-1])
     peak[near] = np.interp(fog_r0[near], table.hard_range_m, table.peak_range_m)

@@ -86,7 +86,7 @@ def transform(
     o = out.flat()
 
     if params.crosstalk_fraction > 0:
-        talk = np.flatnonzero(draws.uniform(rng, shape[0] * shape[1]) < params.crosstalk_fraction)
+        talk = draws.bernoulli_subset(rng, shape[0] * shape[1], params.crosstalk_fraction)
         talk_range = rng.uniform(sensor.min_range_m, sensor.max_range_m, len(talk))
         talk_range = talk_range.astype(np.float32)
         closer = np.flatnonzero(talk_range < o.range_m[talk])
@@ -102,7 +102,7 @@ def transform(
         o.range_m[hit] = r
         o.drop(hit[r < sensor.min_range_m])
     if params.dropout_fraction > 0:
-        o.drop(hit[draws.uniform(rng, len(hit)) < params.dropout_fraction])
+        o.drop(hit[draws.bernoulli_subset(rng, len(hit), params.dropout_fraction)])
     if params.dead_beam >= 0:
         out.drop(params.dead_beam)
     return out

@@ -48,6 +48,8 @@ _LOG10_P_MIN, _LOG10_P_MAX, _P_PER_DECADE = -10.0, 0.0, 20
 _R_RATIO = 1.02
 _R_MAX_M = 400.0
 _QUANTILES = 256
+#: Range noise below half the 2 mm resolution of Velodyne packets is not drawn.
+_NOISE_FLOOR_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,10 @@ class ScatterTable:
         """Upper bound of the scatter probability at any range (the grid row at or below p)."""
         row = np.clip(self._row(power_m2), 0, len(self.log10_power) - 1).astype(np.intp)
         return self.endless_probability[row]
+
+    def endless_scatter(self, power_m2: float) -> float:
+        """Scatter probability of a ray without a target against ``power_m2``."""
+        return float(-np.expm1(-self.lookup(np.array([power_m2]), np.array([np.inf]))[0]))
 
     def lookup(self, power_m2: np.ndarray, range_m: np.ndarray) -> np.ndarray:
         """Bilinear interpolation of ``Lambda`` (clamped to the grid), shape of the inputs."""
@@ -236,8 +242,8 @@ def transform(
         Particles closer than this are not seen (bistatic overlap).
     extra_noise_m : callable
         ``(range_m, margin, clear_margin) -> sigma_m`` of the range noise added
-        to surviving hard returns, shapes (n,). Noise below 0.5 mm (a quarter
-        of the HDL-32E's 2 mm range resolution) is not drawn.
+        to surviving hard returns, shapes (n,). Noise below 1 mm (half the
+        2 mm range resolution of Velodyne packets) is not drawn.
     rng : numpy.random.Generator
         Draws one uniform per ray (the scatter, then the detection decision),
         then per particle return a uniform and an exponential, and per noisy
@@ -264,14 +270,18 @@ def transform(
     # bounds it: only rays under that bound need the two-dimensional lookup.
     bound = table.bound_probability(contest)
     maybe = np.flatnonzero(u < bound)
-    p_scatter = (-np.expm1(-table.lookup(contest[maybe], r0[maybe]))).astype(np.float32)
+    # Sky rays all face the same particles; look up only the targets.
+    p_scatter = np.full(len(maybe), table.endless_scatter(p_min), dtype=np.float32)
+    aimed = np.flatnonzero(is_hit[maybe])
+    p_scatter[aimed] = -np.expm1(-table.lookup(contest[maybe[aimed]], r0[maybe[aimed]]))
     u_maybe = u[maybe]
     wins = u_maybe < p_scatter
     win_rays = maybe[wins]
     # One uniform decides both: without a particle return, u rescaled within
     # its interval, [p, bound) or [bound, 1), is again uniform for detection.
-    u_detect = (u - bound) / (1.0 - bound)
-    u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_detect = (u - bound) / (1.0 - bound)
+        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
     won = np.zeros(n, dtype=bool)
     won[win_rays] = True
     hard = is_hit & ~won
@@ -279,7 +289,7 @@ def transform(
     lost = np.flatnonzero(hard & ~survive)
     with np.errstate(divide="ignore", invalid="ignore"):
         sigma = extra_noise_m(r0, q_hard, q_clear)
-    noisy = np.flatnonzero(survive & (sigma >= 5e-4))
+    noisy = np.flatnonzero(survive & (sigma >= _NOISE_FLOOR_M))
 
     # The winning particles: range, diameter, power.
     p_win, r_lim = contest[win_rays].astype(np.float64), r0[win_rays]

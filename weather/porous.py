@@ -133,11 +133,10 @@ def _local_frames(volumes: Volumes, world_to_sensor: np.ndarray):
     """Centres (n, 3) and local axes (n, 3, 3; rows = axes) in the sensor frame."""
     rot, shift = world_to_sensor[:3, :3], world_to_sensor[:3, 3]
     c, s = np.cos(volumes.yaw_rad), np.sin(volumes.yaw_rad)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    axes_world = np.stack(
-        [np.stack([c, s, zero], -1), np.stack([-s, c, zero], -1), np.stack([zero, zero, one], -1)],
-        axis=1,
-    )
+    axes_world = np.zeros((len(volumes), 3, 3))
+    axes_world[:, 0, 0], axes_world[:, 0, 1] = c, s
+    axes_world[:, 1, 0], axes_world[:, 1, 1] = -s, c
+    axes_world[:, 2, 2] = 1.0
     return volumes.center_m @ rot.T + shift, axes_world @ rot.T
 
 
@@ -186,7 +185,8 @@ def _candidate_pairs(
         count = np.clip(last - first + 1, 0, n_az)
     total = int(count.sum())
     k = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-    column = (np.repeat(first, count) + k) % n_az
+    column = np.repeat(first, count) + k  # < 2 n_az: wrap once
+    column -= n_az * (column >= n_az)
     return np.repeat(beam, count) * n_az + column, np.repeat(vol, count)
 
 
@@ -228,6 +228,36 @@ def _ellipsoid_entry_exit(origin, direction, half):
     return t_in, t_out
 
 
+def _crossings(image, index, center, axes, extent, half_size, solve):
+    """Entry and exit of candidate rays through the volumes ``index`` of one shape.
+
+    Returns
+    -------
+    ray, vol, t_in, t_out : ndarray, shape (k,)
+        Flat ray index, volume index and ray parameters (metres).
+    """
+    ray, vol = _candidate_pairs(image, center[index], extent[index])
+    vol = index[vol]
+    n_az = image.shape[1]
+    el = np.radians(image.elevation_deg).astype(np.float32)
+    beam = ray // n_az
+    az = np.radians(image.azimuth_deg.ravel()[ray]).astype(np.float32)
+    cos_el, sin_el = np.cos(el)[beam], np.sin(el)[beam]
+    axes32 = axes.astype(np.float32)
+    if np.abs(axes[:, 2] - (0.0, 0.0, 1.0)).max(initial=0.0) < 1e-9:
+        # Volumes upright in the sensor frame: their frame is a turn about z.
+        heading = np.arctan2(axes32[:, 0, 1], axes32[:, 0, 0])[vol]
+        local = (cos_el * np.cos(az - heading), cos_el * np.sin(az - heading), sin_el)
+    else:
+        direction = (cos_el * np.cos(az), cos_el * np.sin(az), sin_el)
+        local = tuple(sum(axes32[:, j, k][vol] * direction[k] for k in range(3)) for j in range(3))
+    origin_all = np.einsum("vij,vj->vi", axes32, -center.astype(np.float32))
+    origin = tuple(origin_all[:, j][vol] for j in range(3))
+    half = tuple(half_size[:, j].astype(np.float32)[vol] for j in range(3))
+    t_in, t_out = solve(origin, local, half)
+    return ray, vol, t_in, t_out
+
+
 def first_hits(
     image: RangeImage,
     volumes: Volumes,
@@ -263,29 +293,14 @@ def first_hits(
     near = (extinction > 0) & (
         np.linalg.norm(center, axis=1) - np.linalg.norm(extent, axis=1) < reach
     )
-    index = np.flatnonzero(near)
-    ray, vol = _candidate_pairs(image, center[index], extent[index])
-    vol = index[vol]
-
-    # Ray directions, and everything in each volume's frame, as float32 components.
-    n_az = image.shape[1]
-    el = np.radians(image.elevation_deg).astype(np.float32)
-    beam = ray // n_az
-    az = np.radians(image.azimuth_deg.ravel()[ray]).astype(np.float32)
-    cos_el = np.cos(el)[beam]
-    direction = (cos_el * np.cos(az), cos_el * np.sin(az), np.sin(el)[beam])
-    axes32 = axes.astype(np.float32)
-    origin_all = np.einsum("vij,vj->vi", axes32, -center.astype(np.float32))
-    origin = tuple(origin_all[:, j][vol] for j in range(3))
-    local = tuple(sum(axes32[:, j, k][vol] * direction[k] for k in range(3)) for j in range(3))
-    half = tuple(volumes.half_size_m[:, j].astype(np.float32)[vol] for j in range(3))
-
-    t_in = np.empty(len(ray), dtype=np.float32)
-    t_out = np.empty(len(ray), dtype=np.float32)
-    box = volumes.is_box[vol]
-    for shape, solve in ((box, _box_entry_exit), (~box, _ellipsoid_entry_exit)):
-        pick = np.flatnonzero(shape)
-        t_in[pick], t_out[pick] = solve(*(tuple(c[pick] for c in x) for x in (origin, local, half)))
+    parts = [
+        _crossings(image, index, center, axes, extent, volumes.half_size_m, solve)
+        for box, solve in ((True, _box_entry_exit), (False, _ellipsoid_entry_exit))
+        if len(index := np.flatnonzero(near & (volumes.is_box == box)))
+    ]
+    if not parts:
+        return FirstHits(np.zeros(0, np.intp), np.zeros(0, np.float32), np.zeros(0, np.intp))
+    ray, vol, t_in, t_out = (np.concatenate(column) for column in zip(*parts, strict=True))
     t_in = np.maximum(t_in, np.float32(0.0))
     t_out = np.minimum(t_out, stop_m.ravel()[ray])
     crossing = np.flatnonzero(t_out > t_in)

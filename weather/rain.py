@@ -196,7 +196,9 @@ def _spray(returns: Returns, image: RangeImage, params: RainParams, rng, context
     stop = np.minimum(returns.range_m, np.float32(sensor.max_range_m))
     hits = first_hits(image, volumes, context.world_to_sensor, extinction, stop, rng)
     intensity = np.float32(math.pi / (2.0 * HAHNER_LIDAR_RATIO_SR))
-    detected = sensor.margin(intensity, hits.depth_m) >= 1.0
+    detected = (sensor.margin(intensity, hits.depth_m) >= 1.0) & (
+        hits.depth_m >= sensor.min_range_m
+    )
     out = returns.copy()
     Returns(*(a.reshape(-1) for a in out)).set(
         hits.ray[detected], hits.depth_m[detected], intensity, Source.RAIN

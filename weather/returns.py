@@ -71,6 +71,12 @@ class Returns(NamedTuple):
         )
 
 
+def source_counts(source: np.ndarray) -> np.ndarray:
+    """Rays per source code, shape (9,) (counting per code beats ``bincount`` on uint8)."""
+    flat = source.ravel()
+    return np.array([np.count_nonzero(flat == code) for code in range(_N_SOURCES)])
+
+
 def on_image(transform, image: RangeImage, params, rng, context) -> RangeImage:
     """Run an array-level model ``transform`` on a range image, returning a new image."""
     return transform(Returns.of(image), image, params, rng, context).image(image)
@@ -112,7 +118,7 @@ class EffectReport:
         """
         b, a = before.ravel(), after.ravel()
         if before_counts is None:
-            before_counts = np.bincount(b, minlength=_N_SOURCES)
+            before_counts = source_counts(b)
         changed = np.flatnonzero(b != a)
         b_changed = b[changed].astype(np.intp)
         pairs = np.bincount(b_changed * _N_SOURCES + a[changed], minlength=_N_SOURCES**2)

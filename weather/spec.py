@@ -32,7 +32,7 @@ from sim.scan import SOURCE_NAMES, InputError, RangeImage
 from weather import fog, noise, rain, snow, vegetation
 from weather.context import WeatherContext
 from weather.params import ModelParams, describe_value, valid_range_text
-from weather.returns import EffectReport, Returns
+from weather.returns import EffectReport, Returns, source_counts
 
 
 class Model(NamedTuple):
@@ -335,13 +335,17 @@ def apply_weather(
     -------
     WeatherResult
     """
+    if not isinstance(image, RangeImage):
+        raise InputError("apply_weather: image must be a sim.scan.RangeImage")
     if isinstance(spec, str):
         spec = parse_spec(spec)
+    if not isinstance(spec, WeatherSpec):
+        raise InputError("apply_weather: spec must be a WeatherSpec or its text")
     if not isinstance(context, WeatherContext):
         raise InputError("apply_weather: context must be a weather.context.WeatherContext")
     root = _root_seed(seed)
     returns = Returns.of(image)
-    counts = np.bincount(image.source.ravel(), minlength=len(SOURCE_NAMES))
+    counts = source_counts(image.source)
     before = counts
     reports = []
     for name, params in spec.effects():

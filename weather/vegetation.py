@@ -18,7 +18,8 @@ A leaf hit's intensity is ``leaf_reflectivity * cos(incidence)``. With
 spherically distributed leaf normals, the leaves a ray meets are weighted by
 their projected area (proportional to the cosine) and reflect in proportion
 to it, so the cosine has density 2c on [0, 1]: drawn as sqrt(U). Hits below
-the detection threshold leave the ray unchanged.
+the detection threshold or closer than the sensor's minimum range leave the
+ray unchanged.
 """
 
 from __future__ import annotations
@@ -195,7 +196,9 @@ def transform(
         rng,
     )
     intensity = (params.leaf_reflectivity * np.sqrt(rng.random(len(hits.ray)))).astype(np.float32)
-    detected = sensor.margin(intensity, hits.depth_m) >= 1.0
+    detected = (sensor.margin(intensity, hits.depth_m) >= 1.0) & (
+        hits.depth_m >= sensor.min_range_m
+    )
     out = returns.copy()
     Returns(*(a.reshape(-1) for a in out)).set(
         hits.ray[detected], hits.depth_m[detected], intensity[detected], Source.VEGETATION
