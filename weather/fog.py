@@ -293,7 +293,8 @@ def transform(
     fog_rays = candidate[wins]
     # Given that fog lost, u / threshold is again uniform.
     u_detect = u.copy()
-    u_detect[candidate] = np.where(wins, 0.0, u_cand / threshold)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_detect[candidate] = np.where(wins, 0.0, u_cand / threshold)
     won = np.zeros(n, dtype=bool)
     won[fog_rays] = True
     lost = np.flatnonzero(is_hit & ~won & ~sensor.survives(q_clear, two_way, u_detect))

@@ -85,24 +85,24 @@ def transform(
     out = returns.copy()
     o = out.flat()
 
+    n = shape[0] * shape[1]
+    # Every draw is made per ray of the sweep (not per current return), so a
+    # ray gets the same faults whatever the effects before this one did.
+    jitter = np.float32(params.range_sigma_m) * draws.normal(rng, n)
+    dropped = draws.bernoulli_subset(rng, n, params.dropout_fraction)
     if params.crosstalk_fraction > 0:
-        talk = draws.bernoulli_subset(rng, shape[0] * shape[1], params.crosstalk_fraction)
+        talk = draws.bernoulli_subset(rng, n, params.crosstalk_fraction)
         talk_range = rng.uniform(sensor.min_range_m, sensor.max_range_m, len(talk))
         talk_range = talk_range.astype(np.float32)
+        talk_intensity = params.crosstalk_intensity * draws.uniform(rng, len(talk))
         closer = np.flatnonzero(talk_range < o.range_m[talk])
-        o.set(
-            talk[closer],
-            talk_range[closer],
-            params.crosstalk_intensity * draws.uniform(rng, len(closer)),
-            Source.NOISE,
-        )
+        o.set(talk[closer], talk_range[closer], talk_intensity[closer], Source.NOISE)
     hit = np.flatnonzero(o.source != Source.NONE)
     if params.range_sigma_m > 0:
-        r = o.range_m[hit] + np.float32(params.range_sigma_m) * draws.normal(rng, len(hit))
+        r = o.range_m[hit] + jitter[hit]
         o.range_m[hit] = r
         o.drop(hit[r < sensor.min_range_m])
-    if params.dropout_fraction > 0:
-        o.drop(hit[draws.bernoulli_subset(rng, len(hit), params.dropout_fraction)])
+    o.drop(dropped)
     if params.dead_beam >= 0:
         out.drop(params.dead_beam)
     return out

@@ -301,11 +301,14 @@ def first_hits(
     if not parts:
         return FirstHits(np.zeros(0, np.intp), np.zeros(0, np.float32), np.zeros(0, np.intp))
     ray, vol, t_in, t_out = (np.concatenate(column) for column in zip(*parts, strict=True))
+    # One draw per candidate pair, before the pairs are filtered by the rays'
+    # own returns: a (ray, volume) pair gets the same draw whatever came before.
+    free_path = draws.exponential(rng, len(ray))
     t_in = np.maximum(t_in, np.float32(0.0))
     t_out = np.minimum(t_out, stop_m.ravel()[ray])
     crossing = np.flatnonzero(t_out > t_in)
     ray, vol, t_in, t_out = ray[crossing], vol[crossing], t_in[crossing], t_out[crossing]
-    depth = t_in + draws.exponential(rng, len(ray)) / extinction[vol].astype(np.float32)
+    depth = t_in + free_path[crossing] / extinction[vol].astype(np.float32)
     hit = np.flatnonzero(depth < t_out)
     ray, vol, depth = ray[hit], vol[hit], depth[hit]
     # The nearest hit of each ray.

@@ -1,0 +1,165 @@
+"""Fog: Koschmieder extinction, exact attenuation, the soft-target table, crossover, band."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.scan import InputError, Source
+from tests.weather.conftest import assert_same_returns
+from weather.context import SensorCalibration, WeatherContext
+from weather.fog import (
+    HAHNER_BACKSCATTER_GAIN,
+    FogParams,
+    crossover_range_m,
+    extinction_per_m,
+    fog,
+    median_fog_margin,
+    soft_target_table,
+)
+from weather.synthetic import wall_image
+
+CONTEXT = WeatherContext()
+SHARP = SensorCalibration(detection_sigma=0.0)
+
+# weather-physics.md section 1.5: alpha, integral plateau (s/m^2), crossover R* (m)
+# of Hahner's repository calibration (tau 20 ns, overlap 0.9-1.0 m, beta = 0.046 / MOR).
+HAHNER_TABLE = [
+    (0.005, 4.57e-9, 260.0),
+    (0.01, 4.49e-9, 151.0),
+    (0.02, 4.35e-9, 86.5),
+    (0.03, 4.21e-9, 62.4),
+    (0.06, 3.82e-9, 35.6),
+    (0.10, 3.36e-9, 23.6),
+    (0.20, 2.48e-9, 13.6),
+]
+
+
+def test_koschmieder_extinction():
+    assert extinction_per_m(50.0) == pytest.approx(0.0599, abs=5e-5)
+    assert extinction_per_m(50.0) == math.log(20) / 50
+    assert extinction_per_m(math.inf) == 0.0
+    assert FogParams(visibility_m=50).backscatter_per_m_sr == pytest.approx(0.046 / 50)
+
+
+@pytest.mark.parametrize(("alpha", "plateau", "crossover"), HAHNER_TABLE)
+def test_soft_target_table_and_crossover_match_hahner(alpha, plateau, crossover):
+    table = soft_target_table(alpha)
+    assert table.plateau_s_m2 == pytest.approx(plateau, rel=0.01)
+    # Peak 4.5-4.7 m of the unshifted waveform, minus c tau / 2 = 3.0 m.
+    assert 1.45 <= table.plateau_peak_m <= 1.75
+    params = FogParams(visibility_m=math.log(20) / alpha)
+    assert params.backscatter_gain == HAHNER_BACKSCATTER_GAIN
+    # For a reflectivity-1 target the soft/hard ratio is Hahner's (Gamma = 1e-6).
+    assert float(crossover_range_m(1.0, params, SensorCalibration())) == pytest.approx(
+        crossover, abs=1.0
+    )
+
+
+def test_soft_target_integral_is_smaller_for_close_targets():
+    table = soft_target_table(0.06)
+    assert table.integral_s_m2[0] == 0.0  # inside the overlap blind zone
+    assert np.all(np.diff(table.integral_s_m2) >= 0)
+    assert np.all(table.peak_range_m <= table.hard_range_m)
+
+
+def test_infinite_visibility_is_the_identity():
+    image = wall_image(30.0)
+    out = fog(image, FogParams(visibility_m=math.inf), np.random.default_rng(0), CONTEXT)
+    assert out is not image
+    assert_same_returns(out, image)
+
+
+def test_surviving_hard_returns_are_attenuated_by_exactly_two_way_transmittance():
+    image = wall_image(30.0)
+    params = FogParams(visibility_m=100.0)
+    out = fog(image, params, np.random.default_rng(1), CONTEXT)
+    kept = (out.source == image.source) & (image.source != Source.NONE)
+    assert kept.sum() > 20_000
+    r = image.range_m[kept]
+    expected = image.intensity[kept] * np.exp(np.float32(-2.0 * params.extinction_per_m) * r)
+    np.testing.assert_allclose(out.intensity[kept], expected, rtol=1e-6)
+    np.testing.assert_array_equal(out.range_m[kept], r)
+    # e.g. alpha = 0.06, R = 20 m gives 0.0907 (weather-physics.md section 6, item 8)
+    assert math.exp(-2 * 0.06 * 20) == pytest.approx(0.0907, abs=1e-4)
+
+
+def test_crossover_in_the_simulation_matches_the_closed_form():
+    """Deterministic limit: every wall ray turns to fog exactly beyond its own R*(i)."""
+    params = FogParams(visibility_m=50.0, fluctuation_sigma=0.0)
+    context = WeatherContext(sensor=SHARP)
+    assert median_fog_margin(params, SHARP) > 1.0  # beyond R*, fog is detected
+    for wall_m in (15.0, 22.0, 30.0, 40.0):
+        image = wall_image(wall_m, reflectivity=0.8)
+        out = fog(image, params, np.random.default_rng(2), context)
+        wall = image.source == Source.STRUCTURE
+        r, i = image.range_m[wall], image.intensity[wall]
+        beyond = r > crossover_range_m(i, params, SHARP)
+        clear = np.abs(r / crossover_range_m(i, params, SHARP) - 1.0) > 1e-4
+        assert np.all(out.source[wall][beyond & clear] == Source.FOG)
+        assert np.all(out.source[wall][~beyond & clear] == Source.STRUCTURE)
+    # Wall intensity 0.8 (normal incidence): R* = 34.4 m at 50 m visibility.
+    assert float(crossover_range_m(0.8, params, SHARP)) == pytest.approx(34.36, abs=0.01)
+
+
+def test_fog_returns_concentrate_near_the_sensor(sky):
+    """Band of the default model: peak 1.5-1.7 m plus 10 m x Beta(2, 20)."""
+    for visibility in (15.0, 25.0, 50.0, 100.0, 600.0):
+        params = FogParams(visibility_m=visibility, fluctuation_sigma=3.0)
+        out = fog(sky, params, np.random.default_rng(3), CONTEXT)
+        r = out.range_m[out.source == Source.FOG]
+        assert len(r) > 1000
+        peak = soft_target_table(params.extinction_per_m).plateau_peak_m
+        assert r.min() >= peak
+        assert r.max() < peak + 10.0
+        assert np.quantile(r, 0.01) >= 1.5
+        assert np.quantile(r, 0.99) <= 4.5
+        # Mean of Beta(2, 20) is 1/11: 0.909 m above the peak.
+        assert r.mean() - peak == pytest.approx(10 / 11, abs=0.05)
+
+
+def test_sky_rays_return_fog_more_often_in_denser_fog(sky):
+    fractions = []
+    for visibility in (1000.0, 300.0, 100.0, 50.0, 25.0):
+        out = fog(sky, FogParams(visibility_m=visibility), np.random.default_rng(4), CONTEXT)
+        fractions.append(np.mean(out.source == Source.FOG))
+    assert fractions[0] < 0.001
+    assert np.all(np.diff(fractions) > 0)
+    assert fractions[-1] > 0.5
+
+
+def test_lost_or_converted_ground_and_vehicle_returns_grow_as_visibility_falls(highway):
+    image = highway.image
+    solid = np.isin(image.source, (Source.GROUND, Source.VEHICLE))
+    affected = []
+    for visibility in (2000.0, 300.0, 100.0, 50.0, 25.0):
+        out = fog(image, FogParams(visibility_m=visibility), np.random.default_rng(5), CONTEXT)
+        affected.append(np.mean(out.source[solid] != image.source[solid]))
+    assert np.all(np.diff(affected) > 0)
+    assert affected[-1] > 0.2
+
+
+def test_fog_returns_stay_in_front_of_their_target():
+    image = wall_image(12.0)
+    out = fog(image, FogParams(visibility_m=15.0), np.random.default_rng(6), CONTEXT)
+    moved = (out.source == Source.FOG) & (image.source != Source.NONE)
+    assert moved.any()
+    assert np.all(out.range_m[moved] < image.range_m[moved])
+    assert np.all(out.object_id[out.source == Source.FOG] == -1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"visibility_m": 0.0}, ["fog.visibility_m", "(0, inf] m"]),
+        ({"visibility_m": -50.0}, ["fog.visibility_m", "outside"]),
+        ({"visibility_m": float("nan")}, ["fog.visibility_m", "NaN"]),
+        ({"overlap_start_m": 2.0, "overlap_full_m": 1.0}, ["fog.overlap_full_m"]),
+        ({"fluctuation_sigma": "high"}, ["fog.fluctuation_sigma", "number"]),
+    ],
+)
+def test_bad_fog_parameters_are_clear_errors(kwargs, words):
+    with pytest.raises(InputError) as err:
+        FogParams(**kwargs)
+    for word in words:
+        assert word in str(err.value)
