@@ -1,7 +1,7 @@
 """weather: every preset on one 69,440-ray HDL-32E sweep, against the clear pass-through.
 
 The sweep is the analytic highway scene of :mod:`weather.synthetic` (ground,
-seven cars, sky); vegetation is placed once, as a scenario would. The
+seven cars, sky); vegetation is placed once per spec, as a scenario would. The
 reference is ``apply_weather`` with the ``clear`` spec in the same run (it
 builds and validates the output range image), so each ratio says how much
 the effects cost on top of that. Lookup tables are warm (they are built once
@@ -24,17 +24,20 @@ EVERYTHING = (
 
 def run() -> list[dict]:
     scene = highway_scene()
-    volumes = place_volumes(
-        scene.road, parse_spec("vegetation-dense").vegetation, np.random.default_rng(0)
-    )
-    context = WeatherContext(
-        world_to_sensor=scene.world_to_sensor, vegetation=volumes, vehicles=scene.vehicles
-    )
     n_rays = scene.image.range_m.size
     seed = np.random.SeedSequence(1)
 
     def timed(text: str) -> float:
         spec = parse_spec(text)
+        # Vegetation is placed once per scene, with the spec's own parameters.
+        volumes = (
+            place_volumes(scene.road, spec.vegetation, np.random.default_rng(0))
+            if spec.vegetation is not None
+            else None
+        )
+        context = WeatherContext(
+            world_to_sensor=scene.world_to_sensor, vegetation=volumes, vehicles=scene.vehicles
+        )
         return best_time_s(lambda: apply_weather(scene.image, spec, seed, context), repeat=7)
 
     clear = timed("clear")

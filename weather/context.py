@@ -41,6 +41,10 @@ from sim.scan import InputError, frozen_array
 from weather.params import ModelParams, param
 from weather.porous import Volumes
 
+#: Per-ray probabilities below this are neglected (fewer than 0.1 rays per
+#: 70,000-ray sweep), so that rays far from any decision skip the arithmetic.
+NEGLIGIBLE_PROBABILITY = 1e-6
+
 
 @dataclass(frozen=True)
 class SensorCalibration(ModelParams):
@@ -130,8 +134,8 @@ class SensorCalibration(ModelParams):
         enough in clear air; with the same fluctuation it is still detected
         after the loss L with probability ``D(q0 L) / D(q0)``: 1 without loss,
         falling smoothly for returns near the threshold. ``sigma = 0`` gives
-        the sharp threshold ``q0 L >= 1``. Probabilities within 1e-9 of 1 are
-        taken as 1.
+        the sharp threshold ``q0 L >= 1``. Probabilities within
+        ``NEGLIGIBLE_PROBABILITY`` of 1 are taken as 1.
 
         Parameters
         ----------
@@ -150,8 +154,8 @@ class SensorCalibration(ModelParams):
         if self.detection_sigma == 0:
             return margin >= 1.0
         k = np.float32(math.pi / (math.sqrt(3.0) * self.detection_sigma))
-        # D(q) > 1 - 1e-9 once q^(-k) < 1e-9.
-        out = margin >= np.float32(1e9 ** (1.0 / k))
+        # D(q0 L) / D(q0) > 1 - eps once (q0 L)^(-k) < eps.
+        out = margin >= np.float32(NEGLIGIBLE_PROBABILITY ** (-1.0 / k))
         near = np.flatnonzero(~out & (margin > 0))
         with np.errstate(over="ignore"):
             odds_lost = np.exp(-k * np.log(margin[near]))

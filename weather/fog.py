@@ -52,7 +52,7 @@ import numpy as np
 
 from sim.scan import InputError, RangeImage, Source
 from weather import draws
-from weather.context import SensorCalibration, WeatherContext
+from weather.context import NEGLIGIBLE_PROBABILITY, SensorCalibration, WeatherContext
 from weather.params import ModelParams, param
 from weather.returns import Returns, on_image
 
@@ -279,8 +279,9 @@ def transform(
     two_way = np.exp(np.float32(-2.0 * params.extinction_per_m) * r0)  # 0 for sky rays
     q_clear = sensor.clear_margin(flat.intensity, r0)
     contest = np.maximum(q_clear * two_way, np.float32(1.0))
-    # Fog beats a target with probability below 1e-9 beyond this margin.
-    candidate = np.flatnonzero(contest < plateau * np.float32(1e9 ** float(scale)))
+    # Beyond this margin fog beats the target with a negligible probability.
+    reach = plateau * np.float32(NEGLIGIBLE_PROBABILITY ** -float(scale))
+    candidate = np.flatnonzero(contest < reach)
     r_cand = r0[candidate]
     q_median = np.full(len(candidate), plateau, dtype=np.float32)
     near = np.flatnonzero(r_cand < table.hard_range_m[-1])

@@ -18,6 +18,8 @@ from weather.rain import (
     rain,
     spray_volumes,
 )
+from weather.snow import SnowParams
+from weather.snow import population as snow_population
 from weather.synthetic import wall_image
 
 CONTEXT = WeatherContext()
@@ -77,15 +79,16 @@ def test_distant_target_in_very_heavy_rain_is_lost_or_scattered():
     assert float(LISA.range_at_margin(0.1, pop.extinction_per_m)) < 66.7
 
 
-def _brute_force_sky_probability(pop, sensor, n_trials, rng, reach_m=30.0):
-    """LISA's algorithm, Poisson counts: P(some drop in the cone beats the threshold)."""
+def _brute_force_probability(pop, sensor, power, r0, n_trials, rng, reach_m=30.0):
+    """LISA's algorithm with Poisson counts: P(a drop in front of r0 outshines the target)."""
     theta = sensor.beam_divergence_rad
-    volume = math.pi / 12 * theta**2 * reach_m**3  # cone to reach_m
+    reach = min(reach_m, r0)
+    volume = math.pi / 12 * theta**2 * reach**3  # the cone up to reach
     counts = rng.poisson(pop.number_density_m3 * volume, n_trials)
-    r = reach_m * rng.random(counts.sum()) ** (1 / 3)
+    r = reach * rng.random(counts.sum()) ** (1 / 3)
     d = pop.min_diameter_mm + rng.exponential(1 / pop.slope_per_mm, counts.sum())
-    power = particles.particle_power_m2(pop, theta, d, r)
-    beats = (power >= sensor.threshold_power_m2) & (r > 1.5)
+    drop_power = particles.particle_power_m2(pop, theta, d, r)
+    beats = (drop_power >= max(power, sensor.threshold_power_m2)) & (r > 1.5)
     trial = np.repeat(np.arange(n_trials), counts)
     return np.bincount(trial[beats], minlength=n_trials).astype(bool).mean()
 
@@ -95,9 +98,30 @@ def test_analytic_scatter_probability_matches_brute_force_drops():
     sensor = SensorCalibration()
     analytic = float(particles.scatter_probability(pop, sensor, 1.5, 0.0, np.inf))
     n = 20_000
-    empirical = _brute_force_sky_probability(pop, sensor, n, np.random.default_rng(0))
+    empirical = _brute_force_probability(pop, sensor, 0.0, np.inf, n, np.random.default_rng(0))
     sd = math.sqrt(analytic * (1 - analytic) / n)
     assert abs(empirical - analytic) < 4 * sd
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("make", "r0", "intensity"),
+    [
+        (lambda: population(RainParams(rate_mm_h=10)), 8.0, 0.05),
+        (lambda: population(RainParams(rate_mm_h=50)), 20.0, 0.1),
+        (lambda: snow_population(SnowParams(rate_mm_h=1.5)), 12.0, 0.3),
+        (lambda: snow_population(SnowParams(rate_mm_h=2.5)), np.inf, 0.0),
+    ],
+)
+def test_analytic_decision_matches_brute_force_particles_in_front_of_targets(make, r0, intensity):
+    """200,000 brute-force trials per case; 4 standard errors."""
+    pop = make()
+    sensor = SensorCalibration()
+    power = intensity * math.exp(-2 * pop.extinction_per_m * r0) / r0**2 if intensity else 0.0
+    analytic = float(particles.scatter_probability(pop, sensor, 1.5, power, r0))
+    n = 200_000
+    empirical = _brute_force_probability(pop, sensor, power, r0, n, np.random.default_rng(1))
+    assert abs(empirical - analytic) < 4 * math.sqrt(analytic * (1 - analytic) / n) + 1e-5
 
 
 def test_zero_rate_is_the_identity():
