@@ -83,7 +83,7 @@ class SensorCalibration(ModelParams):
     detection_sigma: float = param(
         0.3,
         "1",
-        "log-normal sigma of a return's power around its mean (speckle, noise)",
+        "std of ln(power) of a return around its mean (log-logistic; speckle, noise)",
         low=0,
         high=3,
     )

@@ -24,9 +24,10 @@ the power convention and the detection threshold ``P_min``):
   ``p_soft = g * pi * (c / 2) * beta * I``, where g = 1 is the textbook
   Rasshofer model and the default ``g = 2 / (c Gamma)`` with Hahner's
   Gamma = 1e-6 reproduces his calibration for a reflectivity-1 target;
-* fluctuation: the soft power is multiplied by a log-normal factor of median
-  1 (patchy fog, detector noise), so sky rays return fog with a probability
-  that rises smoothly with density instead of all at once;
+* fluctuation: the soft power is multiplied by a log-logistic factor of
+  median 1 whose log has standard deviation ``fluctuation_sigma`` (patchy
+  fog, detector noise), so sky rays return fog with a probability that rises
+  smoothly with density instead of all at once;
 * decision, as a strongest-return sensor: fog wins if its margin is >= 1
   and above the hard target's; else the hard return survives if its margin
   is >= 1 (gradually near the threshold, see ``SensorCalibration.survives``);
@@ -74,7 +75,7 @@ class FogParams(ModelParams):
     """Fog parameters (Hahner et al. 2021 defaults)."""
 
     model = "fog"
-    summary = "fog: attenuation, backscatter returns near the sensor (Hahner et al. ICCV 2021)"
+    summary = "attenuation, backscatter returns near the sensor (Hahner et al. ICCV 2021)"
 
     visibility_m: float = param(
         100.0,
@@ -92,7 +93,7 @@ class FogParams(ModelParams):
         high=100,
     )
     fluctuation_sigma: float = param(
-        0.5, "1", "log-normal sigma of the backscatter power (patchy fog)", low=0, high=3
+        0.5, "1", "std of ln(backscatter power), log-logistic (patchy fog)", low=0, high=3
     )
     lidar_ratio_sr: float = param(
         HAHNER_LIDAR_RATIO_SR,

@@ -35,7 +35,7 @@ class NoiseParams(ModelParams):
     """Sensor-fault parameters (all zero: no effect)."""
 
     model = "noise"
-    summary = "noise: sensor faults (range noise, dropout, a dead beam, crosstalk)"
+    summary = "sensor faults (range noise, dropout, a dead beam, crosstalk)"
 
     range_sigma_m: float = param(0.02, "m", "extra Gaussian range noise (1 sigma)", low=0, high=5)
     dropout_fraction: float = param(

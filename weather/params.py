@@ -106,12 +106,6 @@ class ModelParams:
     def check(self) -> None:
         """Constraints involving several fields (raise :class:`InputError`)."""
 
-    @classmethod
-    def field_range(cls, name: str) -> str:
-        """The valid range of a field as users read it, e.g. ``(0, inf] m``."""
-        f = next(f for f in fields(cls) if f.name == name)
-        return valid_range_text(f)
-
     def is_identity(self) -> bool:
         """True when these parameters leave every ray unchanged."""
         raise NotImplementedError

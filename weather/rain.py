@@ -58,7 +58,7 @@ class RainParams(ModelParams):
     """Rain and road-spray parameters (LISA / Goodin et al. defaults)."""
 
     model = "rain"
-    summary = "rain: drop returns near the sensor, attenuation, range noise, road spray"
+    summary = "drop returns near the sensor, attenuation, range noise, road spray"
 
     rate_mm_h: float = param(10.0, "mm/h", "rain rate", low=0, high=300, aliases=("rate",))
     extinction: str = param(

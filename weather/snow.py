@@ -53,7 +53,7 @@ class SnowParams(ModelParams):
     """Snowfall parameters (Hahner et al. 2022 population)."""
 
     model = "snow"
-    summary = "snow: flake returns near the sensor and occlusion (after Hahner et al. CVPR 2022)"
+    summary = "flake returns near the sensor and occlusion (after Hahner et al. CVPR 2022)"
 
     rate_mm_h: float = param(
         1.5, "mm/h", "snowfall rate, water equivalent", low=0, high=20, aliases=("rate",)

@@ -30,7 +30,7 @@ import numpy as np
 
 from sim.scan import SOURCE_NAMES, InputError, RangeImage
 from weather import fog, noise, rain, snow, vegetation
-from weather.context import WeatherContext
+from weather.context import SensorCalibration, WeatherContext
 from weather.params import ModelParams, describe_value, valid_range_text
 from weather.returns import EffectReport, Returns, source_counts
 
@@ -229,8 +229,26 @@ def parse_spec(text: str) -> WeatherSpec:
     return WeatherSpec(**chosen)
 
 
+def _parameter_table(cls: type[ModelParams]) -> list[str]:
+    """Aligned lines: parameter (aliases), unit, default, valid range, meaning."""
+    rows = []
+    for f in fields(cls):
+        aliases = f.metadata["aliases"]
+        label = f.name + (f" ({', '.join(aliases)})" if aliases else "")
+        unit = "" if f.metadata["unit"] == "1" else f.metadata["unit"]
+        rows.append(
+            (label, unit, describe_value(f.default), valid_range_text(f), f.metadata["doc"])
+        )
+    header = ("parameter", "unit", "default", "valid", "meaning")
+    widths = [max(len(r[k]) for r in (header, *rows)) for k in range(4)]
+    return [
+        "  " + "  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4]
+        for r in (header, *rows)
+    ]
+
+
 def describe_models() -> str:
-    """The text of ``adathresh weather --list``: models, parameters, presets."""
+    """The text of ``adathresh weather --list``: models, parameters, presets, calibration."""
     lines = [
         "Weather spec: effects joined by '+', each 'model[:parameter=value,...]' or a preset",
         "(a single-model preset takes ':parameter=value' overrides); 'clear' (the default) has",
@@ -238,33 +256,21 @@ def describe_models() -> str:
         "",
     ]
     for name, model in MODELS.items():
-        lines.append(f"{name}: {model.params.summary}")
-        rows = []
-        for f in fields(model.params):
-            label = f.name + (
-                f" ({', '.join(f.metadata['aliases'])})" if f.metadata["aliases"] else ""
-            )
-            unit = "" if f.metadata["unit"] == "1" else f.metadata["unit"]
-            rows.append(
-                (label, unit, describe_value(f.default), valid_range_text(f), f.metadata["doc"])
-            )
-        widths = [max(len(r[k]) for r in rows) for k in range(4)]
-        header = ("parameter", "unit", "default", "valid")
-        widths = [max(w, len(h)) for w, h in zip(widths, header, strict=True)]
-        lines.append(
-            "  " + "  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)) + "  meaning"
-        )
-        lines.extend(
-            "  " + "  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4]
-            for r in rows
-        )
-        lines.append("")
+        lines += [f"{name}: {model.params.summary}", *_parameter_table(model.params), ""]
     lines.append("presets:")
     width = max(map(len, PRESETS))
     lines.extend(
         f"  {k.ljust(width)}  {p.text}\n  {''.ljust(width)}  ({p.description})"
         for k, p in PRESETS.items()
     )
+    lines += [
+        "",
+        "sensor calibration (from the sensor model, not the spec: WeatherContext.sensor):",
+        "intensity = reflectivity x cos(incidence), range-compensated; received power",
+        "= intensity x T^2 / R^2; a target of calibration_reflectivity at max_range_m is",
+        "just detectable in clear air (threshold calibration_reflectivity / max_range_m^2).",
+        *_parameter_table(SensorCalibration),
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -40,7 +40,7 @@ class VegetationParams(ModelParams):
     """Roadside bushes and hedges: placement and leaf optics."""
 
     model = "vegetation"
-    summary = "vegetation: porous roadside bushes and hedges (Beer-Lambert leaf returns)"
+    summary = "porous roadside bushes and hedges (Beer-Lambert leaf returns)"
 
     lad_m2_m3: float = param(
         2.0,
