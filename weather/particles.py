@@ -1,0 +1,326 @@
+"""Precipitation particles in the beam: the strongest-return decision, analytically.
+
+Shared by rain and snow. This is LISA's hybrid Monte Carlo (Kilic et al.
+2021, repository velatkilic/LISA, ``pylisa/lisa.py::lisa_mc``) done in closed
+form, so that no drops are sampled per ray:
+
+* particles with diameter D >= ``min_diameter_mm`` fill space uniformly
+  with number density n (m^-3); D - D_min is exponential with rate Lambda
+  (the Marshall-Palmer / Gunn-Marshall / Sekhon-Srivastava shape);
+* the beam is a cone of full divergence theta: at range r its diameter is
+  ``D_b = theta r`` and a particle blocks the fraction ``min((D/D_b)^2, 1)``;
+* a particle at r returns power ``rho exp(-2 alpha r) min((D/D_b)^2, 1) / r^2``
+  (rho its effective reflectivity, alpha the medium's extinction), i.e. at
+  least p when ``D >= D_p(r) = theta r^2 sqrt(p exp(2 alpha r) / rho)``;
+* particles in front of the target at R0 (beyond the blind range) form a
+  Poisson process, so the number that return at least p is Poisson with mean
+  ``Lambda(p, R0) = integral n exp(-Lambda max(D_p - D_min, 0)) pi theta^2 r^2 / 4 dr``.
+
+The sensor reports the strongest return: a particle wins if one returns more
+than both the (attenuated) hard target and the threshold, ``p* = max(p_hard,
+P_min)``, which happens with probability ``1 - exp(-Lambda(p*, R0))``. The
+integral is tabulated once per population on a (log p, r) grid and
+interpolated per ray. The winner's range is drawn from the normalised
+integrand (the range of a particle above p*; exact when one exists, and the
+nearest of several is favoured anyway by the r^-4 power law), its diameter
+from the memoryless tail ``max(D_p, D_min) + Exp(Lambda)``.
+
+Otherwise the hard target survives with power ``exp(-2 alpha R0)`` times its
+clear-air value (gradually near the threshold) and gets extra range noise,
+or the ray is lost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from sim.scan import Source
+from weather import draws
+from weather.context import SensorCalibration
+from weather.returns import Returns
+
+_LOG10_P_MIN, _LOG10_P_MAX, _P_PER_DECADE = -10.0, 0.0, 20
+_R_RATIO = 1.02
+_R_MAX_M = 400.0
+_QUANTILES = 256
+#: Range noise below half the 2 mm resolution of Velodyne packets is not drawn.
+_NOISE_FLOOR_M = 1e-3
+
+
+@dataclass(frozen=True)
+class Population:
+    """A cloud of precipitation particles with an exponential size distribution.
+
+    Attributes
+    ----------
+    number_density_m3 : float
+        Particles per m^3 with D >= min_diameter_mm.
+    min_diameter_mm : float
+    slope_per_mm : float
+        Rate Lambda of the exponential tail of D (1/mm).
+    reflectivity : float
+        Effective Lambertian reflectivity of one particle.
+    extinction_per_m : float
+        Extinction of the medium (attenuates hard targets and particle returns).
+    """
+
+    number_density_m3: float
+    min_diameter_mm: float
+    slope_per_mm: float
+    reflectivity: float
+    extinction_per_m: float
+
+
+@dataclass(frozen=True)
+class ScatterTable:
+    """``Lambda(p, R0)`` on a grid: log10 p uniform, r geometric.
+
+    Attributes
+    ----------
+    log10_power : ndarray, shape (P,)
+    range_m : ndarray, shape (R,)
+    expected : ndarray, shape (P, R)
+        Expected number of particles returning at least p in front of R0.
+    fraction : ndarray, shape (P, R)
+        Each row of ``expected`` over its last value (the cumulative
+        distribution of a particle's range above p, for an endless ray).
+    quantile_m : ndarray, shape (P, Q + 1)
+        Ranges at the fractions 0, 1/Q, ..., 1 of each row.
+    endless_probability : ndarray, shape (P,), float32
+        ``1 - exp(-Lambda(p, inf))``: the scatter probability of a ray
+        without a target, an upper bound for any target range.
+    """
+
+    log10_power: np.ndarray
+    range_m: np.ndarray
+    expected: np.ndarray
+    fraction: np.ndarray
+    quantile_m: np.ndarray
+    endless_probability: np.ndarray
+
+    def _row(self, power_m2: np.ndarray) -> np.ndarray:
+        """Fractional row index of ``power_m2`` in the log-power grid."""
+        return (np.log10(power_m2) - np.float32(self.log10_power[0])) * np.float32(_P_PER_DECADE)
+
+    def _column(self, range_m: np.ndarray) -> np.ndarray:
+        """Fractional column index of ``range_m`` in the geometric range grid (clamped)."""
+        fr = np.log(np.maximum(range_m, self.range_m[0]) / self.range_m[0]) / math.log(_R_RATIO)
+        return np.minimum(fr, len(self.range_m) - 1.000001)
+
+    def bound_probability(self, power_m2: np.ndarray) -> np.ndarray:
+        """Upper bound of the scatter probability at any range (the grid row at or below p)."""
+        row = np.clip(self._row(power_m2), 0, len(self.log10_power) - 1).astype(np.intp)
+        return self.endless_probability[row]
+
+    def endless_scatter(self, power_m2: float) -> float:
+        """Scatter probability of a ray without a target against ``power_m2``."""
+        return float(-np.expm1(-self.lookup(np.array([power_m2]), np.array([np.inf]))[0]))
+
+    def lookup(self, power_m2: np.ndarray, range_m: np.ndarray) -> np.ndarray:
+        """Bilinear interpolation of ``Lambda`` (clamped to the grid), shape of the inputs."""
+        n_p, n_r = self.expected.shape
+        fp = np.clip(self._row(power_m2), 0.0, n_p - 1.000001)
+        fr = self._column(range_m)
+        ip, ir = fp.astype(np.intp), fr.astype(np.intp)
+        wp, wr = fp - ip, fr - ir
+        flat = self.expected.ravel()
+        base = ip * n_r + ir
+        low = flat[base] * (1 - wr) + flat[base + 1] * wr
+        high = flat[base + n_r] * (1 - wr) + flat[base + n_r + 1] * wr
+        return low * (1 - wp) + high * wp
+
+    def sample_range(self, power_m2: np.ndarray, range_m: np.ndarray, u: np.ndarray):
+        """Ranges of particles returning at least ``power_m2`` in front of ``range_m``.
+
+        In the nearest power row, the fraction ``u`` of the cumulative
+        integrand up to ``range_m`` is inverted with the row's quantile table.
+        """
+        n_p, n_r = self.expected.shape
+        row = np.clip(np.rint(self._row(power_m2)), 0, n_p - 1).astype(np.intp)
+        fr = self._column(range_m)
+        col = fr.astype(np.intp)
+        w = fr - col
+        fraction = self.fraction.ravel()
+        at_r0 = fraction[row * n_r + col] * (1 - w) + fraction[row * n_r + col + 1] * w
+        n_q = self.quantile_m.shape[1] - 1
+        fq = u * at_r0 * n_q
+        iq = np.minimum(fq.astype(np.intp), n_q - 1)
+        wq = fq - iq
+        quantiles = self.quantile_m.ravel()
+        base = row * (n_q + 1) + iq
+        return quantiles[base] * (1 - wq) + quantiles[base + 1] * wq
+
+
+def threshold_diameter_mm(population: Population, divergence_rad: float, power_m2, range_m):
+    """Smallest diameter (mm) whose return reaches ``power_m2`` at ``range_m``."""
+    return (
+        1e3
+        * divergence_rad
+        * range_m**2
+        * np.sqrt(
+            power_m2 * np.exp(2.0 * population.extinction_per_m * range_m) / population.reflectivity
+        )
+    )
+
+
+def particle_power_m2(population: Population, divergence_rad: float, diameter_mm, range_m):
+    """Power returned by a particle of ``diameter_mm`` at ``range_m`` (intensity / R^2 units)."""
+    blocked = np.minimum((diameter_mm / (1e3 * divergence_rad * range_m)) ** 2, 1.0)
+    return (
+        population.reflectivity
+        * np.exp(-2.0 * population.extinction_per_m * range_m)
+        * blocked
+        / range_m**2
+    )
+
+
+@lru_cache(maxsize=64)
+def scatter_table(
+    population: Population, divergence_rad: float, blind_range_m: float
+) -> ScatterTable:
+    """Tabulate ``Lambda(p, R0)`` once per population and beam (see the module docstring)."""
+    log10_p = np.arange(_LOG10_P_MIN, _LOG10_P_MAX + 0.5 / _P_PER_DECADE, 1.0 / _P_PER_DECADE)
+    n_r = int(math.ceil(math.log(_R_MAX_M / blind_range_m) / math.log(_R_RATIO))) + 1
+    r = blind_range_m * _R_RATIO ** np.arange(n_r)
+    p = 10.0 ** log10_p[:, None]
+    d_p = threshold_diameter_mm(population, divergence_rad, p, r[None, :])
+    # No particle, however large, returns more than a fully blocked beam.
+    reachable = p <= population.reflectivity * np.exp(-2 * population.extinction_per_m * r) / r**2
+    tail = np.exp(-population.slope_per_mm * np.maximum(d_p - population.min_diameter_mm, 0.0))
+    rate = population.number_density_m3 * tail * reachable * math.pi / 4 * divergence_rad**2 * r**2
+    cumulative = np.concatenate(
+        [
+            np.zeros((len(log10_p), 1)),
+            np.cumsum((rate[:, 1:] + rate[:, :-1]) / 2 * np.diff(r), axis=1),
+        ],
+        axis=1,
+    )
+    fraction = cumulative / np.maximum(cumulative[:, -1:], 1e-300)
+    levels = np.linspace(0.0, 1.0, _QUANTILES + 1)
+    quantile = np.array([np.interp(levels, row, r) for row in fraction])
+    endless = (-np.expm1(-cumulative[:, -1])).astype(np.float32)
+    return ScatterTable(log10_p, r, cumulative, fraction, quantile, endless)
+
+
+def scatter_probability(
+    population: Population,
+    sensor: SensorCalibration,
+    blind_range_m: float,
+    power_m2,
+    range_m,
+) -> np.ndarray:
+    """Probability that a particle outshines ``power_m2`` (and the threshold) before ``range_m``."""
+    table = scatter_table(population, sensor.beam_divergence_rad, blind_range_m)
+    p = np.maximum(np.asarray(power_m2, dtype=float), sensor.threshold_power_m2)
+    return -np.expm1(-table.lookup(p, np.asarray(range_m, dtype=float)))
+
+
+def transform(
+    returns: Returns,
+    population: Population,
+    source: Source,
+    blind_range_m: float,
+    extra_noise_m: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    rng: np.random.Generator,
+    sensor: SensorCalibration,
+) -> Returns:
+    """Strongest-return decision between each ray's target and the particles in front.
+
+    Parameters
+    ----------
+    returns : Returns
+        The sweep before this effect (not modified).
+    population : Population
+    source : Source
+        Label of particle returns (RAIN, SNOW).
+    blind_range_m : float
+        Particles closer than this are not seen (bistatic overlap).
+    extra_noise_m : callable
+        ``(range_m, margin, clear_margin) -> sigma_m`` of the range noise added
+        to surviving hard returns, shapes (n,). Noise below 1 mm (half the
+        2 mm range resolution of Velodyne packets) is not drawn.
+    rng : numpy.random.Generator
+        Draws one uniform per ray (the scatter, then the detection decision),
+        then per particle return a uniform and an exponential, and per noisy
+        return a normal.
+    sensor : SensorCalibration
+
+    Returns
+    -------
+    Returns
+    """
+    flat = returns.flat()
+    n = flat.range_m.size
+    u = draws.uniform(rng, n)
+    table = scatter_table(population, sensor.beam_divergence_rad, blind_range_m)
+    p_min = np.float32(sensor.threshold_power_m2)
+
+    is_hit = flat.source != Source.NONE
+    r0 = flat.range_m
+    two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * r0)  # 0 for sky rays
+    q_clear = sensor.clear_margin(flat.intensity, r0)
+    q_hard = q_clear * two_way
+    contest = np.maximum(q_hard, np.float32(1.0)) * p_min
+    # Lambda grows with the target range, so its value for an endless ray
+    # bounds it: only rays under that bound need the two-dimensional lookup.
+    bound = table.bound_probability(contest)
+    maybe = np.flatnonzero(u < bound)
+    # Sky rays all face the same particles; look up only the targets.
+    p_scatter = np.full(len(maybe), table.endless_scatter(p_min), dtype=np.float32)
+    aimed = np.flatnonzero(is_hit[maybe])
+    p_scatter[aimed] = -np.expm1(-table.lookup(contest[maybe[aimed]], r0[maybe[aimed]]))
+    u_maybe = u[maybe]
+    wins = u_maybe < p_scatter
+    win_rays = maybe[wins]
+    # One uniform decides both: without a particle return, u rescaled within
+    # its interval, [p, bound) or [bound, 1), is again uniform for detection.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_detect = (u - bound) / (1.0 - bound)
+        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
+    won = np.zeros(n, dtype=bool)
+    won[win_rays] = True
+    hard = is_hit & ~won
+    survive = hard & sensor.survives(q_clear, two_way, u_detect)
+    lost = np.flatnonzero(hard & ~survive)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma = extra_noise_m(r0, q_hard, q_clear)
+    noisy = np.flatnonzero(survive & (sigma >= _NOISE_FLOOR_M))
+
+    # The winning particles: range, diameter, power.
+    p_win, r_lim = contest[win_rays].astype(np.float64), r0[win_rays]
+    r_part = table.sample_range(p_win, r_lim, rng.random(len(win_rays)))
+    divergence = sensor.beam_divergence_rad
+    diameter = (
+        np.maximum(
+            threshold_diameter_mm(population, divergence, p_win, r_part),
+            population.min_diameter_mm,
+        )
+        + draws.exponential(rng, len(win_rays)) / population.slope_per_mm
+    )
+    power = particle_power_m2(population, divergence, diameter, r_part).astype(np.float32)
+    r_part = r_part.astype(np.float32)
+
+    out = returns.copy()
+    o = out.flat()
+    o.intensity[...] = flat.intensity * two_way
+    o.range_m[noisy] = np.maximum(
+        r0[noisy] + sigma[noisy] * draws.normal(rng, len(noisy)), np.float32(sensor.min_range_m)
+    )
+    o.drop(lost)
+    o.set(win_rays, r_part, sensor.intensity_of(power, r_part), source)
+    return out
+
+
+def snr_noise_m(sensor: SensorCalibration):
+    """LISA's range noise ``dR / sqrt(2 SNR)``, minus what the clear-air return already had."""
+    var = np.float32(sensor.range_accuracy_m**2 / 2)
+
+    def sigma(range_m, margin, clear_margin):
+        return np.sqrt(var * np.maximum(1.0 / margin - 1.0 / clear_margin, 0.0)).astype(np.float32)
+
+    return sigma
