@@ -259,6 +259,17 @@ def cmd_scan(args) -> int:
     return 0
 
 
+def cmd_weather(args) -> int:
+    from weather import PRESETS, describe_models, parse_spec
+
+    if args.check is not None:
+        print(f"{args.check}: valid, as {parse_spec(args.check)}")
+        return 0
+    print(describe_models())
+    print("\npresets: " + ", ".join(PRESETS))
+    return 0
+
+
 def cmd_view(args) -> int:
     from scenarios.view import view_frame
 
@@ -469,6 +480,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicles", type=int, default=20, help="other vehicles (random traffic)")
     p.add_argument("--force", action="store_true", help="replace a non-empty OUTDIR")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR")
+
+    p = add("weather", cmd_weather, "weather models: parameters, units, defaults, ranges")
+    p.add_argument("--list", action="store_true", help="every model, its parameters and presets")
+    p.add_argument("--check", metavar="SPEC", help="validate a spec, e.g. fog:visibility_m=50")
 
     p = add("view", cmd_view, "bird's-eye PNG of a frame: points by source, ground-truth boxes")
     p.add_argument("dataset", type=_existing_dir, metavar="DIR")

@@ -28,6 +28,15 @@ from sim.scan import PointCloud, RangeImage
 from sim.scene import SceneConfig, VehicleBox, assemble, build_static
 from sim.sweep import merged_cloud, render_rig, visible_fraction
 from sim.traffic import HighwayTraffic, TrafficConfig, TrafficState, make_scenario
+from weather import (
+    Roadside,
+    SensorCalibration,
+    Vehicles,
+    WeatherContext,
+    apply_weather,
+    parse_spec,
+    place_volumes,
+)
 
 EGO_ID = 0
 
@@ -122,19 +131,40 @@ class Simulation:
     def __init__(self, spec: ScanSpec):
         self.spec = spec
         self.rig: Rig = rig_preset(spec.rig)
+        self.weather = parse_spec(spec.weather)
         scenario = make_scenario(spec.scenario, **dict(spec.scenario_params))
         self.traffic = HighwayTraffic(spec.traffic, scenario)
+        n_sensors = len(self.rig.sensors)
         seeds = np.random.SeedSequence(spec.seed)
-        traffic_seed, scene_seed, weather_seed, *sensor_seeds = seeds.spawn(
-            3 + len(self.rig.sensors)
+        traffic_seed, scene_seed, vegetation_seed, weather_seed, *sensor_seeds = seeds.spawn(
+            4 + n_sensors
         )
         self._traffic_seed = int(traffic_seed.generate_state(1)[0])
         self._scene_rng = np.random.default_rng(scene_seed)
         self._sensor_rngs = [np.random.default_rng(s) for s in sensor_seeds]
-        self._weather_seed = weather_seed
+        # One weather stream per sensor; each frame spawns the next child of it.
+        self._weather_seeds = weather_seed.spawn(n_sensors)
         self._paint: dict[int, float] = {}
-        self.static = build_static(self.traffic.road_geometry, spec.scene)
+        road = self.traffic.road_geometry
+        self.static = build_static(road, spec.scene)
         self.reach_m = max(s.max_range_m for s in self.rig.sensors) + self.rig.vehicle_length_m
+        self.vegetation = None
+        if self.weather.vegetation is not None:
+            roadside = Roadside(
+                road.y_max_m, road.y_min_m, road.start_x_m, road.start_x_m + road.length_m
+            )
+            self.vegetation = place_volumes(
+                roadside, self.weather.vegetation, np.random.default_rng(vegetation_seed)
+            )
+        self.calibrations = [
+            SensorCalibration(
+                max_range_m=s.max_range_m,
+                min_range_m=s.min_range_m,
+                beam_divergence_rad=s.beam_divergence_rad,
+                range_accuracy_m=s.range_noise_m,
+            )
+            for s in self.rig.sensors
+        ]
 
     def _reflectivity(self, actor_id: int) -> float:
         if actor_id not in self._paint:
@@ -185,7 +215,7 @@ class Simulation:
             hit_ids = np.concatenate([image.object_id[image.hit] for image in images])
             counts = dict(zip(*np.unique(hit_ids, return_counts=True), strict=True))
             visible = visible_fraction(scene, self.rig, pose, ids, counts, self.spec.backend)
-        images = [self._weather(image) for image in images]
+        images = self._apply_weather(images, pose, state)
         world_to_vehicle = np.linalg.inv(pose)
         centers = np.array([[v.x_m, v.y_m, v.height_m / 2, 1.0] for v in vehicles]).reshape(-1, 4)
         objects = Boxes3D(
@@ -196,10 +226,28 @@ class Simulation:
         )
         return SimFrame(index, state, pose, images, merged_cloud(images), objects, ids, visible)
 
-    def _weather(self, image: RangeImage) -> RangeImage:
-        if self.spec.weather != "clear":
-            raise InputError("weather: only 'clear' is available until the weather models land")
-        return image
+    def _apply_weather(
+        self, images: list[RangeImage], vehicle_to_world: np.ndarray, state: TrafficState
+    ) -> list[RangeImage]:
+        """Each sweep through the weather, with its own stream per sensor and frame."""
+        if self.weather.is_clear:
+            return images
+        movers = [state.ego, *state.actors]
+        vehicles = Vehicles(
+            np.array([[a.x_m, a.y_m, a.height_m / 2] for a in movers]),
+            np.array([[a.length_m, a.width_m, a.height_m] for a in movers]),
+            np.array([a.yaw_rad for a in movers]),
+            np.array([max(a.speed_mps, 0.0) for a in movers]),
+        )
+        out = []
+        for image, pose, calib, seed in zip(
+            images, self.rig.poses, self.calibrations, self._weather_seeds, strict=True
+        ):
+            context = WeatherContext(
+                calib, np.linalg.inv(vehicle_to_world @ pose), self.vegetation, vehicles
+            )
+            out.append(apply_weather(image, self.weather, seed.spawn(1)[0], context).image)
+        return out
 
     def frames(self, occlusion: bool = True) -> Iterator[SimFrame]:
         """The run's frames; the ego holds its speed (the closed loop will drive it)."""

@@ -54,7 +54,9 @@ def plot_bev(ax, points: dict, boxes=None, extent_m: float = 60.0, title: str = 
         for c, label in zip(corners, boxes.labels, strict=True):
             loop = np.vstack([c, c[:1]])
             ax.plot(loop[:, 0], loop[:, 1], color="k", lw=0.8)
-            ax.text(c[:, 0].mean(), c[:, 1].max() + 0.5, label, fontsize=6, ha="center")
+            ax.text(
+                c[:, 0].mean(), c[:, 1].max() + 0.5, label, fontsize=6, ha="center", clip_on=True
+            )
     ax.set_xlim(-extent_m, extent_m)
     ax.set_ylim(-extent_m, extent_m)
     ax.set_aspect("equal")

@@ -11,10 +11,19 @@ paint reflectivity, and the ego's own body, which occludes but returns nothing
 Every primitive carries a tag; :class:`Scene` maps a tag to the object id,
 the :class:`~sim.scan.Source` class and the reflectivity at the hit point.
 
-Reflectivities at 905 nm (diffuse, 0..1): asphalt 0.15, retroreflective lane
+Reflectivities at 905 nm (diffuse, 0..1): asphalt 0.2, retroreflective lane
 paint 0.7, grass shoulder 0.35, galvanised guardrail 0.5, poles 0.45, vehicle
 paint drawn per vehicle from U(0.1, 0.8) (black to white paint). These are
 typical values, not measurements of a particular road.
+
+Surfaces return ``reflectivity * cos(incidence)`` (Lambertian), except the
+ground, whose rough texture scatters back more at grazing incidence than a
+Lambertian surface: it returns ``reflectivity * sqrt(cos(incidence))``
+(``ground_incidence_exponent`` 0.5). The exponent is an empirical choice:
+Lambertian asphalt disappears beyond about 40 m, while KITTI's HDL-64E scans
+in ``shared/data/kitti_real`` keep (sparse) ground returns to 60-80 m and the
+HDL-64E datasheet rates pavement at 50 m; with 0.5 the simulated road ends at
+about 60-65 m. Real ground thins out more gradually (slopes, occluders).
 """
 
 from __future__ import annotations
@@ -47,7 +56,8 @@ class SceneConfig:
     pole_spacing_m: float = 50.0
     pole_radius_m: float = 0.1
     pole_height_m: float = 8.0
-    asphalt_reflectivity: float = 0.15
+    asphalt_reflectivity: float = 0.2
+    ground_incidence_exponent: float = 0.5
     marking_reflectivity: float = 0.7
     shoulder_reflectivity: float = 0.35
     guardrail_reflectivity: float = 0.5
@@ -64,6 +74,8 @@ class SceneConfig:
         ):
             if not 0 < getattr(self, name) <= 1:
                 raise InputError(f"{name}: must lie in (0, 1]")
+        if not 0 <= self.ground_incidence_exponent <= 1:
+            raise InputError("ground_incidence_exponent: must lie in [0, 1]")
         lo, hi = self.paint_reflectivity_range
         if not 0 < lo <= hi <= 1:
             raise InputError("paint_reflectivity_range: need 0 < low <= high <= 1")

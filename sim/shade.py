@@ -71,7 +71,10 @@ def shade_numpy(
     d = directions.reshape(-1, 3)[idx]
     points = d * r[:, None]
     on_ground = t == GROUND_TAG
-    cos_inc = np.abs(d[:, 2])  # the ground's normal is +z
+    # The ground's normal is +z; its rough texture returns cos(incidence)**exponent.
+    cos_inc = np.where(
+        on_ground, np.abs(d[:, 2]) ** scene.config.ground_incidence_exponent, np.abs(d[:, 2])
+    )
     rho = scene.tag_reflectivity[t]
     if on_ground.any():
         world_xy = points[on_ground] @ sensor_to_world[:2, :3].T + sensor_to_world[:2, 3]
@@ -116,6 +119,7 @@ def _road_arrays(scene: Scene):
                 STRIPE_PERIOD_M,
                 STRIPE_LENGTH_M,
                 MARKING_WIDTH_M / 2,
+                cfg.ground_incidence_exponent,
             ]
         ),
     )
@@ -146,7 +150,7 @@ def _shade_kernel(
     min_range, max_range, min_refl = limits[0], limits[1], limits[2]
     y_min, y_max, start_x = road[0], road[1], road[2]
     asphalt, marking, shoulder = road[3], road[4], road[5]
-    period, stripe, half_width = road[6], road[7], road[8]
+    period, stripe, half_width, exponent = road[6], road[7], road[8], road[9]
     n_beams, n_azimuth = range_m.shape
     for b in range(n_beams):
         for a in range(n_azimuth):
@@ -163,7 +167,7 @@ def _shade_kernel(
             kind = tag_kind[t]
             rho = tag_refl[t]
             if kind == _GROUND:
-                cos_inc = abs(dz)
+                cos_inc = abs(dz) ** exponent
                 wx = s2w[0, 0] * px + s2w[0, 1] * py + s2w[0, 2] * pz + s2w[0, 3]
                 wy = s2w[1, 0] * px + s2w[1, 1] * py + s2w[1, 2] * pz + s2w[1, 3]
                 rho = asphalt if y_min <= wy <= y_max else shoulder

@@ -35,16 +35,15 @@ def test_ground_ranges_and_intensities_follow_closed_forms():
     # along +x (column at azimuth 0) every downward beam hits asphalt or paint
     col = np.argmin(np.abs(NOISELESS.column_azimuth_deg()))
     got = image.range_m[down, col]
+    # rough asphalt: reflectivity * cos(incidence) ** exponent, with cos = sin(-elevation)
+    ground_signal = BARE.asphalt_reflectivity * np.sin(-el[down]) ** BARE.ground_incidence_exponent
     seen = np.isfinite(got)
     np.testing.assert_allclose(got[seen], expected[seen], rtol=1e-6)
-    np.testing.assert_allclose(
-        image.intensity[down, col][seen], 0.15 * np.sin(-el[down])[seen], rtol=1e-5
-    )
+    np.testing.assert_allclose(image.intensity[down, col][seen], ground_signal[seen], rtol=1e-5)
     assert np.all(image.source[down, col][seen] == Source.GROUND)
     assert not np.isfinite(image.range_m[~down]).any()  # no scene above the horizon
     # grazing ground fades: the detection limit rho*cos/R^2 >= MIN_REFLECTIVITY/R_max^2
-    signal = 0.15 * np.sin(-el[down])
-    visible = signal / expected**2 >= MIN_REFLECTIVITY / NOISELESS.max_range_m**2
+    visible = ground_signal / expected**2 >= MIN_REFLECTIVITY / NOISELESS.max_range_m**2
     np.testing.assert_array_equal(seen, visible)
 
 

@@ -1,0 +1,74 @@
+"""Weather inside the simulation pipeline: counts per source, fixed bushes, determinism."""
+
+import numpy as np
+import pytest
+
+from scenarios.scan import ScanSpec, Simulation
+from sim.scan import Source
+
+
+def _frames(weather, frames=2, seed=4, rig="car_1x32"):
+    sim = Simulation(
+        ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=weather)
+    )
+    return sim, list(sim.frames(occlusion=False))
+
+
+def _counts(frames):
+    out = {}
+    for f in frames:
+        for name, n in f.cloud.source_counts().items():
+            out[name] = out.get(name, 0) + n
+    return out
+
+
+def test_fog_shows_in_the_per_source_counts():
+    _, clear = _frames("clear")
+    _, fog = _frames("fog:visibility_m=50")
+    c, f = _counts(clear), _counts(fog)
+    assert "FOG" not in c and f["FOG"] > 10_000
+    # hard targets are lost or converted, never created
+    assert f.get("GROUND", 0) < c["GROUND"] and f.get("VEHICLE", 0) < c["VEHICLE"]
+    # the traffic and the clear sweep underneath are the same
+    np.testing.assert_array_equal(clear[1].objects.centers, fog[1].objects.centers)
+    fog_points = np.concatenate([fr.cloud.xyz_m[fr.cloud.source == Source.FOG] for fr in fog])
+    sensor = np.array([1.35, 0.0, 1.9])  # car_1x32's sensor in the vehicle frame
+    fog_range = np.linalg.norm(fog_points - sensor, axis=1)
+    assert np.quantile(fog_range, 0.99) < 10.0  # fog returns concentrate near the sensor
+
+
+def test_weather_is_deterministic_and_seeded():
+    a = _frames("rain-25mmh+vegetation-dense")[1]
+    b = _frames("rain-25mmh+vegetation-dense")[1]
+    c = _frames("rain-25mmh+vegetation-dense", seed=5)[1]
+    np.testing.assert_array_equal(a[1].cloud.xyz_m, b[1].cloud.xyz_m)
+    assert not np.array_equal(a[1].cloud.xyz_m, c[1].cloud.xyz_m)
+
+
+def test_bushes_stay_put_in_the_world_while_the_ego_drives():
+    sim, frames = _frames("vegetation-dense", frames=6)
+    volumes = sim.vegetation
+    assert volumes is not None and len(volumes) > 0
+    inside_all = []
+    for f in frames:
+        veg = f.cloud.xyz_m[f.cloud.source == Source.VEGETATION].astype(float)
+        world = veg @ f.vehicle_to_world[:3, :3].T + f.vehicle_to_world[:3, 3]
+        inside = np.zeros(len(world), bool)
+        for c, h, yaw in zip(volumes.center_m, volumes.half_size_m, volumes.yaw_rad, strict=True):
+            rel = world - c
+            cs, sn = np.cos(yaw), np.sin(yaw)
+            local = np.column_stack(
+                [cs * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + cs * rel[:, 1], rel[:, 2]]
+            )
+            inside |= np.all(np.abs(local) <= h + 0.1, axis=1)  # range noise margin
+        inside_all.append(inside.mean() if len(inside) else 1.0)
+    assert frames[0].state.ego.x_m < frames[-1].state.ego.x_m - 10  # it drove
+    assert min(inside_all) > 0.99
+
+
+@pytest.mark.parametrize("spec", ["fog:visibility_m=-1", "hail:rate_mm_h=3", "rain:rate=nan"])
+def test_bad_weather_specs_fail_before_simulating(spec):
+    from adathresh.types import InputError
+
+    with pytest.raises(InputError):
+        Simulation(ScanSpec(weather=spec))
