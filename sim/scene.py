@@ -2,8 +2,9 @@
 
 Static part (built once per episode from the road layout): one ground plane
 whose reflectivity depends on where a ray lands (asphalt, lane markings,
-shoulders), a guardrail along each road edge, and poles along the shoulders
-(slots for roadside objects; porous vegetation is :mod:`weather.vegetation`'s).
+shoulders), a guardrail along each road edge, poles along the shoulders and
+retroreflective sign boards on some of them (porous vegetation is
+:mod:`weather.vegetation`'s).
 Dynamic part (every frame): one upright, yawed box per vehicle, per-vehicle
 paint reflectivity, and the ego's own body, which occludes but returns nothing
 (self-returns are cropped, as every real pipeline does).
@@ -12,9 +13,10 @@ Every primitive carries a tag; :class:`Scene` maps a tag to the object id,
 the :class:`~sim.scan.Source` class and the reflectivity at the hit point.
 
 Reflectivities at 905 nm (diffuse, 0..1): asphalt 0.2, retroreflective lane
-paint 0.7, grass shoulder 0.35, galvanised guardrail 0.5, poles 0.45, vehicle
-paint drawn per vehicle from U(0.1, 0.8) (black to white paint). These are
-typical values, not measurements of a particular road.
+paint 0.7, grass shoulder 0.35, galvanised guardrail 0.5, poles 0.45,
+retroreflective signs 0.9, vehicle paint drawn per vehicle from U(0.1, 0.8)
+(black to white paint). These are typical values, not measurements of a
+particular road.
 
 Surfaces return ``reflectivity * cos(incidence)`` (Lambertian), except the
 ground, whose rough texture scatters back more at grazing incidence than a
@@ -62,6 +64,8 @@ class SceneConfig:
     shoulder_reflectivity: float = 0.35
     guardrail_reflectivity: float = 0.5
     pole_reflectivity: float = 0.45
+    sign_spacing_m: float = 250.0
+    sign_reflectivity: float = 0.9
     paint_reflectivity_range: tuple = (0.1, 0.8)
 
     def __post_init__(self):
@@ -71,6 +75,7 @@ class SceneConfig:
             "shoulder_reflectivity",
             "guardrail_reflectivity",
             "pole_reflectivity",
+            "sign_reflectivity",
         ):
             if not 0 < getattr(self, name) <= 1:
                 raise InputError(f"{name}: must lie in (0, 1]")
@@ -86,6 +91,7 @@ class SceneConfig:
             "pole_radius_m",
             "pole_height_m",
             "pole_spacing_m",
+            "sign_spacing_m",
         ):
             if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
                 raise InputError(f"{name}: must be a finite number > 0")
@@ -157,7 +163,7 @@ class StaticScene:
 
 
 def build_static(road: RoadGeometry, config: SceneConfig = SceneConfig()) -> StaticScene:
-    """Guardrails along both road edges and poles along the shoulders."""
+    """Guardrails along both road edges, poles along the shoulders, signs on some poles."""
     right, left = road.y_min_m, road.y_max_m
     length = road.length_m
     mid_x = road.start_x_m + length / 2
@@ -182,6 +188,10 @@ def build_static(road: RoadGeometry, config: SceneConfig = SceneConfig()) -> Sta
                     config.pole_reflectivity,
                 )
             )
+    # Traffic signs: retroreflective boards facing the traffic on every n-th right pole.
+    sign_y = right - (config.shoulder_m - 0.5)
+    for x in pole_x[:: max(1, round(config.sign_spacing_m / config.pole_spacing_m))]:
+        boxes.append(((x - 0.15, sign_y, 3.2), (0.03, 0.9, 0.6), 0.0, config.sign_reflectivity))
     return StaticScene(road, config, tuple(boxes), tuple(cylinders))
 
 
@@ -201,8 +211,8 @@ def assemble(
     ego : VehicleBox, optional
         The carrying vehicle's body: occludes, returns nothing.
     window : (x_min, x_max), optional
-        Keep only static poles in this x range (the sensors' reach), so a
-        10 km road does not cost 400 poles per sweep.
+        Keep only static objects reaching into this x range (the sensors'
+        reach), so a 10 km road does not cost 400 poles per sweep.
     """
     boxes, cylinders, ids, sources, rho = [], [], [-1], [Source.GROUND], [0.0]
 
@@ -213,10 +223,14 @@ def assemble(
         sources.append(source)
         rho.append(reflectivity)
 
+    def in_window(x, reach):
+        return window is None or (x + reach >= window[0] and x - reach <= window[1])
+
     for center, half, yaw, r in static.boxes:
-        add(boxes, (center, half, yaw), -1, Source.STRUCTURE, r)
+        if in_window(center[0], np.hypot(half[0], half[1])):
+            add(boxes, (center, half, yaw), -1, Source.STRUCTURE, r)
     for center, z, radius, r in static.cylinders:
-        if window is None or window[0] <= center[0] <= window[1]:
+        if in_window(center[0], radius):
             add(cylinders, (center, z, radius), -1, Source.STRUCTURE, r)
     for v in vehicles:
         add(boxes, _box(v), v.object_id, Source.VEHICLE, v.reflectivity)

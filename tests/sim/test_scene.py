@@ -60,6 +60,8 @@ def test_assemble_tags_map_to_objects_and_sources():
     assert scene.tag_source[ego_tag] == Source.NONE and scene.tag_object_id[ego_tag] == 0
     # poles only inside the window, on both shoulders
     assert p.n_cylinders == 2 * 2 and np.all(np.abs(p.cyl_center[:, 0]) <= 150)
+    # two guardrails, the sign at x = 0 (one every 250 m), two vehicles and the ego
+    assert p.n_boxes == 2 + 1 + 2 + 1
     assert np.all(scene.tag_source[p.cyl_tag] == Source.STRUCTURE)
 
 
