@@ -14,18 +14,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from adathresh.filter import DistanceMode, box_distance_m
+from adathresh.kitti.eval import MIN_OVERLAP as KITTI_MIN_IOU
 from adathresh.matching import MatchMode, match_frame
 from adathresh.types import Boxes3D, InputError, frozen_array
-
-KITTI_MIN_IOU = {
-    "Car": 0.7,
-    "Van": 0.7,
-    "Truck": 0.7,
-    "Pedestrian": 0.5,
-    "Person_sitting": 0.5,
-    "Cyclist": 0.5,
-}
-"""IoU a match needs, per class (the KITTI benchmark's values); 0.7 for other classes."""
 
 DEFAULT_BINS_M = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 

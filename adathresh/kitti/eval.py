@@ -63,7 +63,8 @@ MIN_OVERLAP = {
     "Person_sitting": 0.5,
     "Truck": 0.7,
 }
-"""Minimum overlap per class, the same for bbox, BEV and 3D (the official set)."""
+"""Minimum overlap per class, the same for bbox, BEV and 3D (the official set);
+other classes use 0.7. The paper's rates match with these IoUs too."""
 NEIGHBOURS = {"car": "van", "pedestrian": "person_sitting"}
 N_SAMPLE_PTS = 41
 
