@@ -153,15 +153,41 @@ class SensorCalibration(ModelParams):
         margin = clear_margin * loss
         if self.detection_sigma == 0:
             return margin >= 1.0
-        k = np.float32(math.pi / (math.sqrt(3.0) * self.detection_sigma))
-        # D(q0 L) / D(q0) > 1 - eps once (q0 L)^(-k) < eps.
-        out = margin >= np.float32(NEGLIGIBLE_PROBABILITY ** (-1.0 / k))
-        near = np.flatnonzero(~out & (margin > 0))
-        with np.errstate(over="ignore"):
-            odds_lost = np.exp(-k * np.log(margin[near]))
-            odds_lost_clear = np.exp(-k * np.log(clear_margin[near]))
-        out[near] = u[near] < (1.0 + odds_lost_clear) / (1.0 + odds_lost)
+        out = margin >= self.sure_margin
+        near = np.flatnonzero((margin > 0) & ~out)
+        out[near] = u[near] < self.survival_probability(margin[near], clear_margin[near])
         return out
+
+    def survival_probability(self, margin: np.ndarray, clear_margin: np.ndarray) -> np.ndarray:
+        """``D(margin) / D(clear_margin)``, the probability in :meth:`survives` (sigma > 0).
+
+        Parameters
+        ----------
+        margin, clear_margin : ndarray, shape (n,), float32
+            Margin after the loss (> 0) and in clear air.
+
+        Returns
+        -------
+        ndarray, shape (n,), float32
+        """
+        k = self.detection_exponent
+        with np.errstate(over="ignore"):
+            odds_lost = np.exp(-k * np.log(margin))
+            odds_lost_clear = np.exp(-k * np.log(clear_margin))
+        return (1.0 + odds_lost_clear) / (1.0 + odds_lost)
+
+    @property
+    def detection_exponent(self) -> np.float32:
+        """``k = pi / (sqrt(3) detection_sigma)`` of :meth:`survives` (float32; > 0 sigma only)."""
+        return np.float32(math.pi / (math.sqrt(3.0) * self.detection_sigma))
+
+    @property
+    def sure_margin(self) -> np.float32:
+        """Margin from which :meth:`survives` takes detection as certain (> 0 sigma only).
+
+        D(q0 L) / D(q0) > 1 - eps once (q0 L)^(-k) < eps, eps = ``NEGLIGIBLE_PROBABILITY``.
+        """
+        return np.float32(NEGLIGIBLE_PROBABILITY ** (-1.0 / self.detection_exponent))
 
     def range_at_margin(self, intensity, extinction_per_m: float, margin=1.0) -> np.ndarray:
         """Range where a hard target's margin falls to ``margin`` under extinction.

@@ -30,7 +30,10 @@ def normal(rng: np.random.Generator, n: int) -> np.ndarray:
     half = (n + 1) // 2
     radius = np.sqrt(np.float32(-2.0) * np.log1p(-uniform(rng, half)))
     angle = _TWO_PI * uniform(rng, half)
-    return np.concatenate([radius * np.cos(angle), radius * np.sin(angle)])[:n]
+    out = np.empty(2 * half, dtype=np.float32)
+    np.multiply(radius, np.cos(angle), out=out[:half])
+    np.multiply(radius, np.sin(angle), out=out[half:])
+    return out[:n]
 
 
 def beta_2(rng: np.random.Generator, b: float, n: int) -> np.ndarray:

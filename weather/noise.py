@@ -97,11 +97,12 @@ def transform(
         talk_intensity = params.crosstalk_intensity * draws.uniform(rng, len(talk))
         closer = np.flatnonzero(talk_range < o.range_m[talk])
         o.set(talk[closer], talk_range[closer], talk_intensity[closer], Source.NOISE)
-    hit = np.flatnonzero(o.source != Source.NONE)
     if params.range_sigma_m > 0:
-        r = o.range_m[hit] + jitter[hit]
-        o.range_m[hit] = r
-        o.drop(hit[r < sensor.min_range_m])
+        # Jitter times 0 or 1 rather than a gather and scatter of the returns:
+        # the same sums, a fraction of the cost.
+        hit = o.source != Source.NONE
+        o.range_m[...] += jitter * hit
+        o.drop(np.flatnonzero(hit & (o.range_m < sensor.min_range_m)))
     o.drop(dropped)
     if params.dead_beam >= 0:
         out.drop(params.dead_beam)

@@ -33,14 +33,14 @@ or the ray is lost.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
 from sim.scan import Source
-from weather import draws
+from weather import compiled, draws
 from weather.context import SensorCalibration
 from weather.returns import Returns
 
@@ -114,8 +114,11 @@ class ScatterTable:
 
     def bound_probability(self, power_m2: np.ndarray) -> np.ndarray:
         """Upper bound of the scatter probability at any range (the grid row at or below p)."""
-        row = np.clip(self._row(power_m2), 0, len(self.log10_power) - 1).astype(np.intp)
-        return self.endless_probability[row]
+        return self._bound(self._row(power_m2))
+
+    def _bound(self, row: np.ndarray) -> np.ndarray:
+        """:meth:`bound_probability` given the fractional rows of :meth:`_row`."""
+        return self.endless_probability[np.clip(row, 0, len(self.log10_power) - 1).astype(np.intp)]
 
     def endless_scatter(self, power_m2: float) -> float:
         """Scatter probability of a ray without a target against ``power_m2``."""
@@ -123,10 +126,14 @@ class ScatterTable:
 
     def lookup(self, power_m2: np.ndarray, range_m: np.ndarray) -> np.ndarray:
         """Bilinear interpolation of ``Lambda`` (clamped to the grid), shape of the inputs."""
+        return self._interpolate(self._row(power_m2), range_m)
+
+    def _interpolate(self, row: np.ndarray, range_m: np.ndarray) -> np.ndarray:
+        """:meth:`lookup` given the fractional rows of :meth:`_row`."""
         n_p, n_r = self.expected.shape
-        fp = np.clip(self._row(power_m2), 0.0, n_p - 1.000001)
+        fp = np.clip(row, 0.0, n_p - 1)
         fr = self._column(range_m)
-        ip, ir = fp.astype(np.intp), fr.astype(np.intp)
+        ip, ir = np.minimum(fp.astype(np.intp), n_p - 2), fr.astype(np.intp)
         wp, wr = fp - ip, fr - ir
         flat = self.expected.ravel()
         base = ip * n_r + ir
@@ -220,12 +227,210 @@ def scatter_probability(
     return -np.expm1(-table.lookup(p, np.asarray(range_m, dtype=float)))
 
 
+class RangeNoise(NamedTuple):
+    """Extra range noise of surviving hard returns (beyond their clear-air noise).
+
+    ``sigma = per_metre * R0 + sqrt(snr_variance_m2 * max(1 / q - 1 / q0, 0))`` in
+    metres for a return at range R0 with margin q (q0 in clear air): Goodin's
+    proportional noise, LISA's SNR noise ``dR / sqrt(2 SNR)``, or both.
+    """
+
+    per_metre: float = 0.0
+    snr_variance_m2: float = 0.0
+
+    def sigma_m(self, range_m, margin, clear_margin) -> np.ndarray:
+        """Sigma (m), float32, shape of the inputs (margins > 0)."""
+        excess = np.maximum(1.0 / margin - 1.0 / clear_margin, 0.0)
+        return np.float32(self.per_metre) * range_m + np.sqrt(
+            np.float32(self.snr_variance_m2) * excess
+        )
+
+
+class _Rays(NamedTuple):
+    """What the decision needs per ray, flat, shape (n,) each (float32 unless noted)."""
+
+    u: np.ndarray  # one uniform: the scatter decision, then (rescaled) detection
+    range_m: np.ndarray
+    source: np.ndarray  # uint8
+    two_way: np.ndarray  # two-way transmittance to the hard target (0 for sky rays)
+    q_clear: np.ndarray  # clear-air margin of the hard return (>= 1)
+    q_hard: np.ndarray  # its margin after the loss, q_clear * two_way
+    contest: np.ndarray  # power a particle must beat, max(p_hard, P_min)
+    row: np.ndarray  # table._row(contest)
+
+
+class _Decision(NamedTuple):
+    """Outcome of the strongest-return decision (indices ascending)."""
+
+    win: np.ndarray  # rays whose strongest return is a particle
+    win_contest_m2: np.ndarray  # float32: the power the particle outshone
+    lost: np.ndarray  # hard returns no longer detected
+    noisy: np.ndarray  # surviving hard returns with range noise
+    sigma_m: np.ndarray  # float32: its standard deviation
+
+
+def _decide_numpy(rays: _Rays, table, sky: np.float32, sensor, noise) -> _Decision:
+    """The decision of every ray (the numpy twin of :func:`_decide`'s kernels).
+
+    Parameters
+    ----------
+    rays : _Rays
+    table : ScatterTable
+    sky : numpy.float32
+        Scatter probability of a ray without a target.
+    sensor : SensorCalibration
+    noise : RangeNoise
+
+    Returns
+    -------
+    _Decision
+    """
+    u, is_hit = rays.u, rays.source != Source.NONE
+    # Lambda grows with the target range, so its value for an endless ray
+    # bounds it: only rays under that bound need the two-dimensional lookup.
+    bound = table._bound(rays.row)
+    maybe = np.flatnonzero(u < bound)
+    # Sky rays all face the same particles; look up only the targets.
+    p_scatter = np.full(len(maybe), sky, dtype=np.float32)
+    aimed = is_hit[maybe]
+    p_scatter[aimed] = -np.expm1(
+        -table._interpolate(rays.row[maybe[aimed]], rays.range_m[maybe[aimed]])
+    )
+    u_maybe = u[maybe]
+    wins = u_maybe < p_scatter
+    win = maybe[wins]
+    # One uniform decides both: without a particle return, u rescaled within
+    # its interval, [p, bound) or [bound, 1), is again uniform for detection.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_detect = (u - bound) / (1.0 - bound)
+        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
+    hard = is_hit.copy()
+    hard[win] = False
+    survive = hard & sensor.survives(rays.q_clear, rays.two_way, u_detect)
+    lost = np.flatnonzero(hard & ~survive)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma = noise.sigma_m(rays.range_m, rays.q_hard, rays.q_clear)
+    noisy = np.flatnonzero(survive & (sigma >= np.float32(_NOISE_FLOOR_M)))
+    return _Decision(win, rays.contest[win], lost, noisy, sigma[noisy])
+
+
+@compiled.jit
+def _bound_kernel(u, row, q_hard, endless, sure, u_detect, maybe, bound, uncertain):
+    """Each ray's bound (``table._bound(row)``) and ``u_detect = (u - bound) / (1 - bound)``.
+
+    The rays with ``u < bound`` and their bounds go to the front of ``maybe``
+    and ``bound``, those whose detection is uncertain (``0 < q_hard < sure``)
+    to the front of ``uncertain``; returns the two counts. Branch-free: the
+    first decision is random.
+    """
+    zero, one = np.float32(0.0), np.float32(1.0)
+    last_row = np.float32(endless.size - 1)
+    m = k = 0
+    for i in range(u.size):
+        b = endless[int(min(max(row[i], zero), last_row))]
+        u_detect[i] = (u[i] - b) / (one - b)
+        maybe[m], bound[m], uncertain[k] = i, b, i
+        m += u[i] < b
+        k += (q_hard[i] > zero) & (q_hard[i] < sure)
+    return m, k
+
+
+@compiled.jit
+def _detect_kernel(q_clear, q_hard, range_m, source, won, u_detect, keep_below, c, out):
+    """Detection and range noise of the hard returns, as in :func:`_decide_numpy`.
+
+    A hard return (a hit not ``won`` by a particle) is kept when its margin
+    reaches ``c[0]`` (the certain margin) or ``u_detect < keep_below`` (the
+    survival probability of the uncertain ones, 0 elsewhere); ``c[1:]`` is
+    the noise (per metre, SNR variance). The lost and the noisy rays go to
+    ``out[0]`` and ``out[1]``, the sigma to ``out[2]``; returns the counts.
+    The arithmetic loop has no branches (it compiles to SIMD code), the
+    second one only gathers the rays.
+    """
+    sure, per_metre, snr_variance = c
+    lost, noisy, sigma = out
+    zero, one = np.float32(0.0), np.float32(1.0)
+    floor = np.float32(_NOISE_FLOOR_M)
+    outcome = np.empty(q_hard.size, dtype=np.uint8)  # 1 lost, 2 noisy
+    for i in range(q_hard.size):
+        hard = (source[i] != 0) & ~won[i]
+        kept = (q_hard[i] >= sure) | (u_detect[i] < keep_below[i])
+        excess = max(one / q_hard[i] - one / q_clear[i], zero)
+        sigma[i] = per_metre * range_m[i] + np.sqrt(snr_variance * excess)
+        outcome[i] = (hard & ~kept) + 2 * (hard & kept & (sigma[i] >= floor))
+    n_lost = n_noisy = 0
+    for i in range(q_hard.size):
+        lost[n_lost], noisy[n_noisy], sigma[n_noisy] = i, i, sigma[i]
+        n_lost += outcome[i] == 1
+        n_noisy += outcome[i] == 2
+    return n_lost, n_noisy
+
+
+def _decide(rays: _Rays, table, sky: np.float32, sensor, noise) -> _Decision:
+    """:func:`_decide_numpy`, compiled where numba is installed.
+
+    The loops over every ray run in two branch-free kernels; numpy does the
+    rest, on the few rays it concerns, with the twin's own operations (the
+    lookups, the survival probabilities), so the two agree to the bit.
+    """
+    if not compiled.enabled():
+        return _decide_numpy(rays, table, sky, sensor, noise)
+    n = rays.u.size
+    sharp = sensor.detection_sigma == 0
+    sure = np.float32(1.0) if sharp else sensor.sure_margin
+    u_detect, bound = np.empty(n, np.float32), np.empty(n, np.float32)
+    maybe, uncertain = np.empty(n, np.intp), np.empty(n, np.intp)
+    m, k = _bound_kernel(
+        rays.u,
+        rays.row,
+        rays.q_hard,
+        table.endless_probability,
+        sure,
+        u_detect,
+        maybe,
+        bound,
+        uncertain,
+    )
+    maybe, bound, uncertain = maybe[:m], bound[:m], uncertain[: 0 if sharp else k]
+    p_scatter = np.full(m, sky, dtype=np.float32)
+    aimed = rays.source[maybe] != Source.NONE
+    p_scatter[aimed] = -np.expm1(
+        -table._interpolate(rays.row[maybe[aimed]], rays.range_m[maybe[aimed]])
+    )
+    u_maybe = rays.u[maybe]
+    wins = u_maybe < p_scatter
+    win = maybe[wins]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound - p_scatter))
+    won = np.zeros(n, dtype=bool)
+    won[win] = True
+    keep_below = np.zeros(n, dtype=np.float32)
+    if len(uncertain):
+        keep_below[uncertain] = sensor.survival_probability(
+            rays.q_hard[uncertain], rays.q_clear[uncertain]
+        )
+    c = (sure, np.float32(noise.per_metre), np.float32(noise.snr_variance_m2))
+    out = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.float32)
+    n_lost, n_noisy = _detect_kernel(
+        rays.q_clear, rays.q_hard, rays.range_m, rays.source, won, u_detect, keep_below, c, out
+    )
+    lost, noisy, sigma = out
+    return _Decision(win, rays.contest[win], lost[:n_lost], noisy[:n_noisy], sigma[:n_noisy])
+
+
+@lru_cache(maxsize=64)
+def _sky_scatter(population, divergence_rad, blind_range_m, power_m2) -> np.float32:
+    """Scatter probability of a ray without a target against ``power_m2`` (cached)."""
+    table = scatter_table(population, divergence_rad, blind_range_m)
+    return np.float32(table.endless_scatter(power_m2))
+
+
 def transform(
     returns: Returns,
     population: Population,
     source: Source,
     blind_range_m: float,
-    extra_noise_m: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    noise: RangeNoise,
     rng: np.random.Generator,
     sensor: SensorCalibration,
 ) -> Returns:
@@ -240,10 +445,9 @@ def transform(
         Label of particle returns (RAIN, SNOW).
     blind_range_m : float
         Particles closer than this are not seen (bistatic overlap).
-    extra_noise_m : callable
-        ``(range_m, margin, clear_margin) -> sigma_m`` of the range noise added
-        to surviving hard returns, shapes (n,). Noise below 1 mm (half the
-        2 mm range resolution of Velodyne packets) is not drawn.
+    noise : RangeNoise
+        Range noise added to surviving hard returns. Noise below 1 mm (half
+        the 2 mm range resolution of Velodyne packets) is not drawn.
     rng : numpy.random.Generator
         Draws one uniform per ray (the scatter, then the detection decision),
         then per particle return a uniform and an exponential, and per noisy
@@ -255,72 +459,45 @@ def transform(
     Returns
     """
     flat = returns.flat()
-    n = flat.range_m.size
-    u = draws.uniform(rng, n)
-    table = scatter_table(population, sensor.beam_divergence_rad, blind_range_m)
+    u = draws.uniform(rng, flat.range_m.size)
+    divergence = sensor.beam_divergence_rad
+    table = scatter_table(population, divergence, blind_range_m)
     p_min = np.float32(sensor.threshold_power_m2)
+    sky = _sky_scatter(population, divergence, blind_range_m, p_min)
 
-    is_hit = flat.source != Source.NONE
     r0 = flat.range_m
     two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * r0)  # 0 for sky rays
     q_clear = sensor.clear_margin(flat.intensity, r0)
     q_hard = q_clear * two_way
     contest = np.maximum(q_hard, np.float32(1.0)) * p_min
-    # Lambda grows with the target range, so its value for an endless ray
-    # bounds it: only rays under that bound need the two-dimensional lookup.
-    bound = table.bound_probability(contest)
-    maybe = np.flatnonzero(u < bound)
-    # Sky rays all face the same particles; look up only the targets.
-    p_scatter = np.full(len(maybe), table.endless_scatter(p_min), dtype=np.float32)
-    aimed = np.flatnonzero(is_hit[maybe])
-    p_scatter[aimed] = -np.expm1(-table.lookup(contest[maybe[aimed]], r0[maybe[aimed]]))
-    u_maybe = u[maybe]
-    wins = u_maybe < p_scatter
-    win_rays = maybe[wins]
-    # One uniform decides both: without a particle return, u rescaled within
-    # its interval, [p, bound) or [bound, 1), is again uniform for detection.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u_detect = (u - bound) / (1.0 - bound)
-        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
-    won = np.zeros(n, dtype=bool)
-    won[win_rays] = True
-    hard = is_hit & ~won
-    survive = hard & sensor.survives(q_clear, two_way, u_detect)
-    lost = np.flatnonzero(hard & ~survive)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sigma = extra_noise_m(r0, q_hard, q_clear)
-    noisy = np.flatnonzero(survive & (sigma >= _NOISE_FLOOR_M))
+    rays = _Rays(u, r0, flat.source, two_way, q_clear, q_hard, contest, table._row(contest))
+    decision = _decide(rays, table, sky, sensor, noise)
 
     # The winning particles: range, diameter, power.
-    p_win, r_lim = contest[win_rays].astype(np.float64), r0[win_rays]
-    r_part = table.sample_range(p_win, r_lim, rng.random(len(win_rays)))
-    divergence = sensor.beam_divergence_rad
+    win = decision.win
+    p_win, r_lim = decision.win_contest_m2.astype(np.float64), r0[win]
+    r_part = table.sample_range(p_win, r_lim, rng.random(len(win)))
     diameter = (
         np.maximum(
             threshold_diameter_mm(population, divergence, p_win, r_part),
             population.min_diameter_mm,
         )
-        + draws.exponential(rng, len(win_rays)) / population.slope_per_mm
+        + draws.exponential(rng, len(win)) / population.slope_per_mm
     )
     power = particle_power_m2(population, divergence, diameter, r_part).astype(np.float32)
     r_part = r_part.astype(np.float32)
 
-    out = returns.copy()
-    o = out.flat()
-    o.intensity[...] = flat.intensity * two_way
-    o.range_m[noisy] = np.maximum(
-        r0[noisy] + sigma[noisy] * draws.normal(rng, len(noisy)), np.float32(sensor.min_range_m)
+    out = Returns(r0.copy(), flat.intensity * two_way, flat.source.copy(), flat.object_id.copy())
+    noisy = decision.noisy
+    out.range_m[noisy] = np.maximum(
+        r0[noisy] + decision.sigma_m * draws.normal(rng, len(noisy)),
+        np.float32(sensor.min_range_m),
     )
-    o.drop(lost)
-    o.set(win_rays, r_part, sensor.intensity_of(power, r_part), source)
-    return out
+    out.drop(decision.lost)
+    out.set(win, r_part, sensor.intensity_of(power, r_part), source)
+    return Returns(*(a.reshape(returns.range_m.shape) for a in out))
 
 
-def snr_noise_m(sensor: SensorCalibration):
+def snr_noise_m(sensor: SensorCalibration) -> RangeNoise:
     """LISA's range noise ``dR / sqrt(2 SNR)``, minus what the clear-air return already had."""
-    var = np.float32(sensor.range_accuracy_m**2 / 2)
-
-    def sigma(range_m, margin, clear_margin):
-        return np.sqrt(var * np.maximum(1.0 / margin - 1.0 / clear_margin, 0.0)).astype(np.float32)
-
-    return sigma
+    return RangeNoise(snr_variance_m2=sensor.range_accuracy_m**2 / 2)

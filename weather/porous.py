@@ -17,17 +17,23 @@ box are tested: its vertical extent selects beams, its horizontal bounding
 circle an interval of columns (computed from the beam's uniform azimuth
 grid), so the cost follows the rays that can hit something rather than
 rays x volumes.
+
+The (ray, volume) pairs are tested by a numba kernel when numba is installed
+(:func:`_nearest_hits_kernel`) and otherwise by its numpy twin
+(:func:`_nearest_hits_numpy`); both get the same random draws and the same
+float32 arithmetic, and the tests compare them.
 """
 
 from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from sim.scan import InputError, RangeImage, frozen_array
-from weather import draws
+from weather import compiled, draws
 
 
 @dataclass(frozen=True)
@@ -98,17 +104,8 @@ class _AzimuthGrid:
     step_deg: np.ndarray  # (B,)
 
     @classmethod
-    def of(cls, azimuth_deg: np.ndarray) -> _AzimuthGrid | None:
+    def fit(cls, azimuth_deg: np.ndarray) -> _AzimuthGrid | None:
         """The grid, or None when some beam's azimuths are not uniformly spaced."""
-        cached = _GRID_CACHE.get("grid")
-        if cached is not None and cached[0]() is azimuth_deg:
-            return cached[1]
-        grid = cls._fit(azimuth_deg)
-        _GRID_CACHE["grid"] = (weakref.ref(azimuth_deg), grid)
-        return grid
-
-    @classmethod
-    def _fit(cls, azimuth_deg: np.ndarray) -> _AzimuthGrid | None:
         n_az = azimuth_deg.shape[1]
         if n_az < 2:
             return None
@@ -124,9 +121,56 @@ class _AzimuthGrid:
         return cls(start, step)
 
 
-# The last grid checked, keyed by its (read-only) azimuth array: vegetation
-# and spray look at the same sweep.
-_GRID_CACHE: dict = {}
+@dataclass(frozen=True)
+class _RayGeometry:
+    """A sensor's rays as the first-hit search needs them.
+
+    Attributes
+    ----------
+    grid : _AzimuthGrid or None
+        The beams' uniform azimuth grids (None: some beam's is not uniform).
+    direction : ndarray, shape (3, B * A), float32
+        Unit direction of every ray in the sensor frame (rows x, y, z).
+    """
+
+    grid: _AzimuthGrid | None
+    direction: np.ndarray
+
+    @classmethod
+    def of(cls, image: RangeImage) -> _RayGeometry:
+        """The geometry of ``image``'s rays, computed once per sensor (see ``_GEOMETRY_CACHE``)."""
+        azimuth, elevation = image.azimuth_deg, image.elevation_deg
+        cached = _GEOMETRY_CACHE.get(id(azimuth))
+        if cached is not None and cached[0]() is azimuth and np.array_equal(cached[1], elevation):
+            return cached[2]
+        el = np.radians(elevation).astype(np.float32)[:, None]
+        az = np.radians(azimuth).astype(np.float32)
+        cos_el = np.cos(el)
+        direction = np.stack(
+            [cos_el * np.cos(az), cos_el * np.sin(az), np.broadcast_to(np.sin(el), az.shape)]
+        ).reshape(3, -1)
+        geometry = cls(_AzimuthGrid.fit(azimuth), direction)
+        if len(_GEOMETRY_CACHE) >= _GEOMETRY_CACHE_SIZE:
+            del _GEOMETRY_CACHE[next(iter(_GEOMETRY_CACHE))]
+        _GEOMETRY_CACHE[id(azimuth)] = (weakref.ref(azimuth), elevation, geometry)
+        return geometry
+
+
+# Sweeps of one sensor share its (read-only) azimuth array, so the ray
+# geometry is computed once per sensor of a rig, not per sweep and effect.
+# Keyed by the array's id, checked against a weak reference to it.
+_GEOMETRY_CACHE: dict = {}
+_GEOMETRY_CACHE_SIZE = 16
+
+
+class _Frames(NamedTuple):
+    """The volumes in their own frames, as seen from the sensor (float32, one row per volume)."""
+
+    axes: np.ndarray  # (n, 3, 3): rows are the volume's axes in the sensor frame
+    origin: np.ndarray  # (n, 3): the sensor in the volume's frame
+    half: np.ndarray  # (n, 3): half sizes
+    is_box: np.ndarray  # (n,) bool
+    rate: np.ndarray  # (n,): extinction coefficient (1/m)
 
 
 def _local_frames(volumes: Volumes, world_to_sensor: np.ndarray):
@@ -146,17 +190,21 @@ def _aabb_half(axes: np.ndarray, half: np.ndarray, is_box: np.ndarray) -> np.nda
     return np.where(is_box[:, None], np.abs(spread).sum(axis=1), np.sqrt((spread**2).sum(axis=1)))
 
 
-def _candidate_pairs(
-    image: RangeImage, center: np.ndarray, extent: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(flat ray, volume) pairs whose ray can meet the volume's bounding box.
+def _candidate_groups(image: RangeImage, grid, center: np.ndarray, extent: np.ndarray):
+    """Runs of rays, per (beam, volume), that can meet the volume's bounding box.
 
     Each volume's sensor-frame bounding box gives an elevation interval
     (its vertical extent over its horizontal distances) and an azimuth
     interval (the horizontal bounding circle); a beam inside the elevation
     interval contributes the columns inside the azimuth interval.
+
+    Returns
+    -------
+    beam, vol, first, count : ndarray, shape (g,), intp
+        Group g holds the rays ``beam * A + (first + k) mod A``, k < count, and
+        the volume ``vol`` (an index into ``center``); beam-major order.
     """
-    n_beams, n_az = image.shape
+    n_az = image.shape[1]
     dist = np.hypot(center[:, 0], center[:, 1])
     radius = np.hypot(extent[:, 0], extent[:, 1])
     around = radius >= dist  # the sensor is inside the bounding cylinder
@@ -172,17 +220,18 @@ def _candidate_pairs(
 
     el = image.elevation_deg[:, None]
     beam, vol = np.nonzero((el >= el_lo - 1e-9) & (el <= el_hi + 1e-9))
-    grid = _AzimuthGrid.of(image.azimuth_deg)
     if grid is None:
         # Irregular azimuths: test every column of the candidate beams.
-        first = np.zeros(len(beam), dtype=np.intp)
-        count = np.full(len(beam), n_az, dtype=np.intp)
-    else:
-        step = grid.step_deg[beam]
-        offset = (az_c[vol] - width[vol] - grid.start_deg[beam]) % 360.0
-        first = np.ceil(offset / step - 1e-9).astype(np.intp)
-        last = np.floor((offset + 2.0 * width[vol]) / step + 1e-9).astype(np.intp)
-        count = np.clip(last - first + 1, 0, n_az)
+        return beam, vol, np.zeros(len(beam), dtype=np.intp), np.full(len(beam), n_az)
+    step = grid.step_deg[beam]
+    offset = (az_c[vol] - width[vol] - grid.start_deg[beam]) % 360.0
+    first = np.ceil(offset / step - 1e-9).astype(np.intp)
+    last = np.floor((offset + 2.0 * width[vol]) / step + 1e-9).astype(np.intp)
+    return beam, vol, first, np.minimum(np.maximum(last - first + 1, 0), n_az)
+
+
+def _expand(beam, vol, first, count, n_az: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (flat ray, volume) pairs of the groups of :func:`_candidate_groups`, in order."""
     total = int(count.sum())
     k = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
     column = np.repeat(first, count) + k  # < 2 n_az: wrap once
@@ -215,8 +264,10 @@ def _box_entry_exit(origin, direction, half):
 
 def _ellipsoid_entry_exit(origin, direction, half):
     """Intersection with ellipsoids (semi-axes ``half``); arguments as :func:`_box_entry_exit`."""
-    o = [oi / h for oi, h in zip(origin, half, strict=True)]
-    d = [di / h for di, h in zip(direction, half, strict=True)]
+    # Multiplying by the reciprocals saves divisions where the kernel hoists them per volume.
+    inv = [1.0 / h for h in half]
+    o = [oi * i for oi, i in zip(origin, inv, strict=True)]
+    d = [di * i for di, i in zip(direction, inv, strict=True)]
     a = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
     b = o[0] * d[0] + o[1] * d[1] + o[2] * d[2]
     c = o[0] * o[0] + o[1] * o[1] + o[2] * o[2] - 1.0
@@ -228,34 +279,178 @@ def _ellipsoid_entry_exit(origin, direction, half):
     return t_in, t_out
 
 
-def _crossings(image, index, center, axes, extent, half_size, solve):
-    """Entry and exit of candidate rays through the volumes ``index`` of one shape.
+def _nearest_hits_numpy(groups, n_az, direction, frames: _Frames, stop, free_path):
+    """Nearest hit per ray over the candidate pairs (numpy twin of :func:`_nearest_hits_kernel`).
+
+    Parameters
+    ----------
+    groups : tuple of 4 ndarray, shape (g,)
+        ``beam, vol, first, count`` of :func:`_candidate_groups`, the groups
+        of boxes before those of ellipsoids.
+    n_az : int
+        Columns of the image.
+    direction : ndarray, shape (3, B * A), float32
+    frames : _Frames
+    stop : ndarray, shape (B * A,), float32
+        Range where each ray ends.
+    free_path : ndarray, shape (k,), float32
+        One standard exponential per candidate pair, in group order.
 
     Returns
     -------
-    ray, vol, t_in, t_out : ndarray, shape (k,)
-        Flat ray index, volume index and ray parameters (metres).
+    ray : ndarray, shape (h,), intp
+        Rays that hit, ascending.
+    depth : ndarray, shape (h,), float32
+    vol : ndarray, shape (h,), intp
+        The volume of the nearest hit (the first pair in order on a tie).
     """
-    ray, vol = _candidate_pairs(image, center[index], extent[index])
-    vol = index[vol]
-    n_az = image.shape[1]
-    el = np.radians(image.elevation_deg).astype(np.float32)
-    beam = ray // n_az
-    az = np.radians(image.azimuth_deg.ravel()[ray]).astype(np.float32)
-    cos_el, sin_el = np.cos(el)[beam], np.sin(el)[beam]
-    axes32 = axes.astype(np.float32)
-    if np.abs(axes[:, 2] - (0.0, 0.0, 1.0)).max(initial=0.0) < 1e-9:
-        # Volumes upright in the sensor frame: their frame is a turn about z.
-        heading = np.arctan2(axes32[:, 0, 1], axes32[:, 0, 0])[vol]
-        local = (cos_el * np.cos(az - heading), cos_el * np.sin(az - heading), sin_el)
-    else:
-        direction = (cos_el * np.cos(az), cos_el * np.sin(az), sin_el)
-        local = tuple(sum(axes32[:, j, k][vol] * direction[k] for k in range(3)) for j in range(3))
-    origin_all = np.einsum("vij,vj->vi", axes32, -center.astype(np.float32))
-    origin = tuple(origin_all[:, j][vol] for j in range(3))
-    half = tuple(half_size[:, j].astype(np.float32)[vol] for j in range(3))
-    t_in, t_out = solve(origin, local, half)
-    return ray, vol, t_in, t_out
+    ray, vol = _expand(*groups, n_az)
+    d, axes = direction[:, ray], frames.axes[vol]
+    local = np.stack(
+        [axes[:, j, 0] * d[0] + axes[:, j, 1] * d[1] + axes[:, j, 2] * d[2] for j in range(3)]
+    )
+    pairs = (frames.origin[vol].T, local, frames.half[vol].T)  # (3, k) each
+    # Box groups come first: one solver per contiguous part.
+    split = int(groups[3][frames.is_box[groups[1]]].sum())
+    boxes = _box_entry_exit(*(tuple(x[:, :split]) for x in pairs))
+    ellipsoids = _ellipsoid_entry_exit(*(tuple(x[:, split:]) for x in pairs))
+    t_in, t_out = (np.concatenate(parts) for parts in zip(boxes, ellipsoids, strict=True))
+    t_in = np.maximum(t_in, np.float32(0.0))
+    t_out = np.minimum(t_out, stop[ray])
+    crossing = np.flatnonzero(t_out > t_in)
+    ray, vol, t_in, t_out = ray[crossing], vol[crossing], t_in[crossing], t_out[crossing]
+    depth = t_in + free_path[crossing] / frames.rate[vol]
+    hit = np.flatnonzero(depth < t_out)
+    ray, vol, depth = ray[hit], vol[hit], depth[hit]
+    nearest = np.full(stop.size, np.inf, dtype=np.float32)
+    np.minimum.at(nearest, ray, depth)
+    first = np.flatnonzero(depth == nearest[ray])
+    ray, keep = np.unique(ray[first], return_index=True)
+    return ray, depth[first][keep], vol[first][keep]
+
+
+@compiled.jit
+def _box_depths(r0, pair, v, direction, stop, free_path, axes, low, high, rate, depth):
+    """First-hit depths (inf: none) of the rays r0, r0 + 1, ... through box ``v``.
+
+    ``low`` and ``high`` are the slab bounds ``-h - o`` and ``h - o``; the rays
+    use the draws from ``pair`` on. The operations are those of the numpy twin,
+    on scalars and without branches, so that the loop compiles to SIMD code.
+    """
+    zero, one, tiny = np.float32(0.0), np.float32(1.0), np.float32(1e-30)
+    a00, a01, a02 = axes[v, 0, 0], axes[v, 0, 1], axes[v, 0, 2]
+    a10, a11, a12 = axes[v, 1, 0], axes[v, 1, 1], axes[v, 1, 2]
+    a20, a21, a22 = axes[v, 2, 0], axes[v, 2, 1], axes[v, 2, 2]
+    low0, low1, low2 = low[v, 0], low[v, 1], low[v, 2]
+    high0, high1, high2 = high[v, 0], high[v, 1], high[v, 2]
+    for i in range(depth.size):
+        dx, dy, dz = direction[0, r0 + i], direction[1, r0 + i], direction[2, r0 + i]
+        d0 = a00 * dx + a01 * dy + a02 * dz
+        d1 = a10 * dx + a11 * dy + a12 * dz
+        d2 = a20 * dx + a21 * dy + a22 * dz
+        inv0 = one / (d0 if d0 != zero else tiny)
+        inv1 = one / (d1 if d1 != zero else tiny)
+        inv2 = one / (d2 if d2 != zero else tiny)
+        p0, q0 = low0 * inv0, high0 * inv0
+        p1, q1 = low1 * inv1, high1 * inv1
+        p2, q2 = low2 * inv2, high2 * inv2
+        t_in = max(max(min(p0, q0), min(p1, q1)), min(p2, q2))
+        t_out = min(min(max(p0, q0), max(p1, q1)), max(p2, q2))
+        depth[i] = _depth(t_in, t_out, stop[r0 + i], free_path[pair + i], rate[v])
+
+
+@compiled.jit
+def _ellipsoid_depths(r0, pair, v, direction, stop, free_path, axes, inv_half, scaled, rate, depth):
+    """:func:`_box_depths` for ellipsoid ``v``; ``scaled`` is the origin times ``inv_half``."""
+    zero, one, inf = np.float32(0.0), np.float32(1.0), np.float32(np.inf)
+    a00, a01, a02 = axes[v, 0, 0], axes[v, 0, 1], axes[v, 0, 2]
+    a10, a11, a12 = axes[v, 1, 0], axes[v, 1, 1], axes[v, 1, 2]
+    a20, a21, a22 = axes[v, 2, 0], axes[v, 2, 1], axes[v, 2, 2]
+    i0, i1, i2 = inv_half[v, 0], inv_half[v, 1], inv_half[v, 2]
+    s0, s1, s2 = scaled[v, 0], scaled[v, 1], scaled[v, 2]
+    c = s0 * s0 + s1 * s1 + s2 * s2 - one
+    for i in range(depth.size):
+        dx, dy, dz = direction[0, r0 + i], direction[1, r0 + i], direction[2, r0 + i]
+        d0 = (a00 * dx + a01 * dy + a02 * dz) * i0
+        d1 = (a10 * dx + a11 * dy + a12 * dz) * i1
+        d2 = (a20 * dx + a21 * dy + a22 * dz) * i2
+        a = d0 * d0 + d1 * d1 + d2 * d2
+        b = s0 * d0 + s1 * d1 + s2 * d2
+        disc = b * b - a * c
+        root = np.sqrt(max(disc, zero))
+        t_in = (-b - root) / a if disc > zero else inf
+        t_out = (-b + root) / a if disc > zero else -inf
+        depth[i] = _depth(t_in, t_out, stop[r0 + i], free_path[pair + i], rate[v])
+
+
+@compiled.jit
+def _depth(t_in, t_out, stop, free_path, rate):
+    """The drawn first-hit depth if it lies on the path inside the volume, else inf."""
+    t_in, t_out = max(t_in, np.float32(0.0)), min(t_out, stop)
+    depth = t_in + free_path / rate
+    return depth if (t_out > t_in) & (depth < t_out) else np.float32(np.inf)
+
+
+@compiled.jit
+def _keep_nearest(depth, r0, v, nearest, owner):
+    """Keep the nearer hits of the rays r0, r0 + 1, ...; returns how many got their first."""
+    new = 0
+    for i in range(depth.size):
+        closer = depth[i] < nearest[r0 + i]  # strict: the first pair in order wins a tie
+        new += closer & (owner[r0 + i] < 0)
+        nearest[r0 + i] = depth[i] if closer else nearest[r0 + i]
+        owner[r0 + i] = v if closer else owner[r0 + i]
+    return new
+
+
+@compiled.jit
+def _nearest_hits_kernel(beam, vol, first, count, n_az, direction, frames, stop, free_path):
+    """:func:`_nearest_hits_numpy` with the same float32 operations, one run of rays at a time.
+
+    A group's rays are one or two runs of consecutive columns; each run is
+    solved by a branch-free (vectorised) loop into ``depth``, then merged.
+    """
+    axes, origin, half, is_box, rate = frames
+    # Per volume, the same operands as per pair in the numpy twin.
+    low, high = -half - origin, half - origin
+    inv_half = np.float32(1.0) / half
+    scaled = origin * inv_half
+    nearest = np.full(stop.size, np.inf, dtype=np.float32)
+    owner = np.full(stop.size, -1, dtype=np.int32)
+    depth = np.empty(n_az, dtype=np.float32)
+    n_hits, pair = 0, 0
+    for g in range(beam.size):
+        v, end = vol[g], first[g] + count[g]
+        # Columns first .. end - 1, wrapping once past the last column.
+        for c0, c1 in ((first[g], min(end, n_az)), (0, end - n_az)):
+            n, r0 = c1 - c0, beam[g] * n_az + c0
+            if n <= 0:
+                continue
+            if is_box[v]:
+                _box_depths(
+                    r0, pair, v, direction, stop, free_path, axes, low, high, rate, depth[:n]
+                )
+            else:
+                _ellipsoid_depths(
+                    r0, pair, v, direction, stop, free_path, axes, inv_half, scaled, rate, depth[:n]
+                )
+            n_hits += _keep_nearest(depth[:n], r0, v, nearest, owner)
+            pair += n
+    # The rays hit, ascending (as np.unique gives them); branch-free compaction.
+    ray = np.empty(n_hits + 1, dtype=np.intp)
+    n_hits = 0
+    for r in range(stop.size):
+        ray[n_hits] = r
+        n_hits += owner[r] >= 0
+    ray = ray[:n_hits]
+    return ray, nearest[ray], owner[ray].astype(np.intp)
+
+
+def _nearest_hits(groups, n_az, direction, frames: _Frames, stop, free_path):
+    """:func:`_nearest_hits_numpy`, compiled where numba is installed."""
+    if not compiled.enabled():
+        return _nearest_hits_numpy(groups, n_az, direction, frames, stop, free_path)
+    return _nearest_hits_kernel(*groups, n_az, direction, tuple(frames), stop, free_path)
 
 
 def first_hits(
@@ -280,6 +475,7 @@ def first_hits(
     stop_m : ndarray, shape (B, A)
         Range where each ray ends (its own return, or the sensor's reach).
     rng : numpy.random.Generator
+        Draws one standard exponential per candidate (ray, volume) pair.
 
     Returns
     -------
@@ -293,27 +489,28 @@ def first_hits(
     near = (extinction > 0) & (
         np.linalg.norm(center, axis=1) - np.linalg.norm(extent, axis=1) < reach
     )
-    parts = [
-        _crossings(image, index, center, axes, extent, volumes.half_size_m, solve)
-        for box, solve in ((True, _box_entry_exit), (False, _ellipsoid_entry_exit))
-        if len(index := np.flatnonzero(near & (volumes.is_box == box)))
-    ]
-    if not parts:
+    geometry = _RayGeometry.of(image)
+    index = np.flatnonzero(near)
+    beam, vol, first, count = _candidate_groups(image, geometry.grid, center[index], extent[index])
+    vol = index[vol]
+    # The groups of boxes, then those of ellipsoids (each beam-major): the
+    # order of the pairs and of their draws.
+    order = np.argsort(~volumes.is_box[vol], kind="stable")
+    groups = beam[order], vol[order], first[order], count[order]
+    # One draw per candidate pair, before the pairs are filtered by the rays' own
+    # returns: a (ray, volume) pair gets the same draw whatever came before.
+    free_path = draws.exponential(rng, int(count.sum()))
+    if not len(free_path):
         return FirstHits(np.zeros(0, np.intp), np.zeros(0, np.float32), np.zeros(0, np.intp))
-    ray, vol, t_in, t_out = (np.concatenate(column) for column in zip(*parts, strict=True))
-    # One draw per candidate pair, before the pairs are filtered by the rays'
-    # own returns: a (ray, volume) pair gets the same draw whatever came before.
-    free_path = draws.exponential(rng, len(ray))
-    t_in = np.maximum(t_in, np.float32(0.0))
-    t_out = np.minimum(t_out, stop_m.ravel()[ray])
-    crossing = np.flatnonzero(t_out > t_in)
-    ray, vol, t_in, t_out = ray[crossing], vol[crossing], t_in[crossing], t_out[crossing]
-    depth = t_in + free_path[crossing] / extinction[vol].astype(np.float32)
-    hit = np.flatnonzero(depth < t_out)
-    ray, vol, depth = ray[hit], vol[hit], depth[hit]
-    # The nearest hit of each ray.
-    nearest = np.full(stop_m.size, np.inf, dtype=np.float32)
-    np.minimum.at(nearest, ray, depth)
-    first = np.flatnonzero(depth == nearest[ray])
-    ray, keep = np.unique(ray[first], return_index=True)
-    return FirstHits(ray, depth[first][keep], vol[first][keep])
+    axes32 = axes.astype(np.float32)
+    frames = _Frames(
+        axes32,
+        np.einsum("vij,vj->vi", axes32, -center.astype(np.float32)),
+        volumes.half_size_m.astype(np.float32),
+        volumes.is_box,
+        extinction.astype(np.float32),
+    )
+    ray, depth, vol = _nearest_hits(
+        groups, image.shape[1], geometry.direction, frames, stop_m.ravel(), free_path
+    )
+    return FirstHits(ray, depth, vol)

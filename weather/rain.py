@@ -153,13 +153,9 @@ def population(params: RainParams) -> particles.Population:
     )
 
 
-def _goodin_noise(rate_mm_h: float):
-    factor = np.float32(0.02 * (1.0 - math.exp(-rate_mm_h)) ** 2)
-
-    def sigma(range_m, margin, clear_margin):
-        return factor * range_m
-
-    return sigma
+def _goodin_noise(rate_mm_h: float) -> particles.RangeNoise:
+    """Goodin's range noise ``0.02 R0 (1 - exp(-R))^2``."""
+    return particles.RangeNoise(per_metre=0.02 * (1.0 - math.exp(-rate_mm_h)) ** 2)
 
 
 def spray_volumes(vehicles: Vehicles, params: RainParams) -> tuple[Volumes, np.ndarray]:

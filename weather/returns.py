@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim.scan import SOURCE_NAMES, RangeImage, Source
+from weather import compiled
 
 _N_SOURCES = len(SOURCE_NAMES)
 _NONE = int(Source.NONE)
@@ -77,6 +78,45 @@ def source_counts(source: np.ndarray) -> np.ndarray:
     return np.array([np.count_nonzero(flat == code) for code in range(_N_SOURCES)])
 
 
+def _changed_pairs_numpy(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Rays per (source before, source after) among those whose source changed.
+
+    Parameters
+    ----------
+    before, after : ndarray, shape (n,), uint8
+
+    Returns
+    -------
+    ndarray, shape (9, 9), int64
+        Zero on the diagonal.
+    """
+    changed = np.flatnonzero(before != after)
+    pairs = before[changed].astype(np.intp) * _N_SOURCES + after[changed]
+    return np.bincount(pairs, minlength=_N_SOURCES**2).reshape(_N_SOURCES, _N_SOURCES)
+
+
+@compiled.jit
+def _changed_pairs_kernel(before, after, counts):
+    """Add the (before, after) pairs of changed rays to ``counts`` (8, 81), the unchanged to 0.
+
+    Consecutive rays count into different rows, so that no increment waits
+    for the previous one (most rays add to the same cell).
+    """
+    for i in range(before.size):
+        counts[i & 7, (before[i] * _N_SOURCES + after[i]) * (before[i] != after[i])] += 1
+
+
+def _changed_pairs(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """:func:`_changed_pairs_numpy`, compiled where numba is installed."""
+    if not compiled.enabled():
+        return _changed_pairs_numpy(before, after)
+    counts = np.zeros((8, _N_SOURCES**2), dtype=np.int64)
+    _changed_pairs_kernel(before, after, counts)
+    pairs = counts.sum(axis=0)
+    pairs[0] = 0  # the unchanged rays (the cell NONE -> NONE, on the diagonal)
+    return pairs.reshape(_N_SOURCES, _N_SOURCES)
+
+
 def on_image(transform, image: RangeImage, params, rng, context) -> RangeImage:
     """Run an array-level model ``transform`` on a range image, returning a new image."""
     return transform(Returns.of(image), image, params, rng, context).image(image)
@@ -119,12 +159,8 @@ class EffectReport:
         b, a = before.ravel(), after.ravel()
         if before_counts is None:
             before_counts = source_counts(b)
-        changed = np.flatnonzero(b != a)
-        b_changed = b[changed].astype(np.intp)
-        pairs = np.bincount(b_changed * _N_SOURCES + a[changed], minlength=_N_SOURCES**2)
-        transitions = pairs.reshape(_N_SOURCES, _N_SOURCES)
-        stayed = before_counts - np.bincount(b_changed, minlength=_N_SOURCES)
-        transitions[np.diag_indices(_N_SOURCES)] += stayed
+        transitions = _changed_pairs(b, a)
+        transitions[np.diag_indices(_N_SOURCES)] = before_counts - transitions.sum(axis=1)
         return cls(effect, transitions)
 
     @property
