@@ -104,6 +104,11 @@ class SensorCalibration(ModelParams):
         """Detection threshold ``P_min`` in intensity / R^2 units (m^-2)."""
         return self.calibration_reflectivity / self.max_range_m**2
 
+    @property
+    def margin_scale(self) -> np.float32:
+        """``R_cal^2 / rho_cal``: a return's margin is ``intensity * margin_scale / R^2``."""
+        return np.float32(self.max_range_m**2 / self.calibration_reflectivity)
+
     def margin(self, intensity: np.ndarray, range_m: np.ndarray) -> np.ndarray:
         """Clear-air detection margin ``(i / rho_cal) (R_cal / R)^2`` of returns.
 
@@ -116,8 +121,7 @@ class SensorCalibration(ModelParams):
         -------
         ndarray, shape (...), float32
         """
-        scale = np.float32(self.max_range_m**2 / self.calibration_reflectivity)
-        return intensity * scale / (range_m * range_m)
+        return intensity * self.margin_scale / (range_m * range_m)
 
     def clear_margin(self, intensity: np.ndarray, range_m: np.ndarray) -> np.ndarray:
         """:meth:`margin` raised to at least 1: the sensor model reported these returns."""

@@ -147,11 +147,17 @@ class ScatterTable:
         In the nearest power row, the fraction ``u`` of the cumulative
         integrand up to ``range_m`` is inverted with the row's quantile table.
         """
+        row, column = self._row(power_m2), self._column(range_m)
+        if compiled.enabled():
+            return _sample_range_kernel(row, column, u, self.fraction, self.quantile_m)
+        return self._sample_range(row, column, u)
+
+    def _sample_range(self, row: np.ndarray, column: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`sample_range` given :meth:`_row` and :meth:`_column` (the kernel's twin)."""
         n_p, n_r = self.expected.shape
-        row = np.clip(np.rint(self._row(power_m2)), 0, n_p - 1).astype(np.intp)
-        fr = self._column(range_m)
-        col = fr.astype(np.intp)
-        w = fr - col
+        row = np.clip(np.rint(row), 0, n_p - 1).astype(np.intp)
+        col = column.astype(np.intp)
+        w = column - col
         fraction = self.fraction.ravel()
         at_r0 = fraction[row * n_r + col] * (1 - w) + fraction[row * n_r + col + 1] * w
         n_q = self.quantile_m.shape[1] - 1
@@ -161,6 +167,24 @@ class ScatterTable:
         quantiles = self.quantile_m.ravel()
         base = row * (n_q + 1) + iq
         return quantiles[base] * (1 - wq) + quantiles[base + 1] * wq
+
+
+@compiled.jit
+def _sample_range_kernel(row, column, u, fraction, quantile):
+    """:meth:`ScatterTable._sample_range`, one particle at a time (the same float64 operations)."""
+    n_p = fraction.shape[0]
+    n_q = quantile.shape[1] - 1
+    out = np.empty(u.size)
+    for i in range(u.size):
+        r = int(min(max(np.rint(row[i]), 0.0), n_p - 1))
+        col = int(column[i])
+        w = column[i] - col
+        at_r0 = fraction[r, col] * (1 - w) + fraction[r, col + 1] * w
+        fq = u[i] * at_r0 * n_q
+        iq = min(int(fq), n_q - 1)
+        wq = fq - iq
+        out[i] = quantile[r, iq] * (1 - wq) + quantile[r, iq + 1] * wq
+    return out
 
 
 def threshold_diameter_mm(population: Population, divergence_rad: float, power_m2, range_m):
@@ -259,6 +283,47 @@ class _Rays(NamedTuple):
     row: np.ndarray  # table._row(contest)
 
 
+def _margins_numpy(intensity, range_m, two_way, sensor: SensorCalibration):
+    """Clear-air and attenuated margins of the hard returns, and the power a particle must beat.
+
+    Parameters
+    ----------
+    intensity, range_m, two_way : ndarray, shape (n,), float32
+
+    Returns
+    -------
+    q_clear, q_hard, contest : ndarray, shape (n,), float32
+        ``clear_margin``, ``q_clear * two_way`` and ``max(q_hard, 1) * P_min``.
+    """
+    q_clear = sensor.clear_margin(intensity, range_m)
+    q_hard = q_clear * two_way
+    return (
+        q_clear,
+        q_hard,
+        np.maximum(q_hard, np.float32(1.0)) * np.float32(sensor.threshold_power_m2),
+    )
+
+
+@compiled.jit
+def _margins_kernel(intensity, range_m, two_way, scale, p_min, q_clear, q_hard, contest):
+    """:func:`_margins_numpy` in one pass (SIMD) instead of seven."""
+    one = np.float32(1.0)
+    for i in range(intensity.size):
+        q_clear[i] = max(intensity[i] * scale / (range_m[i] * range_m[i]), one)
+        q_hard[i] = q_clear[i] * two_way[i]
+        contest[i] = max(q_hard[i], one) * p_min
+
+
+def _margins(intensity, range_m, two_way, sensor: SensorCalibration):
+    """:func:`_margins_numpy`, compiled where numba is installed."""
+    if not compiled.enabled():
+        return _margins_numpy(intensity, range_m, two_way, sensor)
+    out = tuple(np.empty(intensity.size, np.float32) for _ in range(3))
+    p_min = np.float32(sensor.threshold_power_m2)
+    _margins_kernel(intensity, range_m, two_way, sensor.margin_scale, p_min, *out)
+    return out
+
+
 class _Decision(NamedTuple):
     """Outcome of the strongest-return decision (indices ascending)."""
 
@@ -336,42 +401,57 @@ def _bound_kernel(u, row, q_hard, endless, sure, u_detect, maybe, bound, uncerta
 
 
 @compiled.jit
-def _detect_kernel(q_clear, q_hard, range_m, source, won, u_detect, keep_below, c, out):
-    """Detection and range noise of the hard returns, as in :func:`_decide_numpy`.
+def _detect_kernel(
+    u, q_clear, q_hard, contest, range_m, source, u_detect, scatter, survival, c, out
+):
+    """The particle wins, the detection and the range noise, as in :func:`_decide_numpy`.
 
-    A hard return (a hit not ``won`` by a particle) is kept when its margin
-    reaches ``c[0]`` (the certain margin) or ``u_detect < keep_below`` (the
-    survival probability of the uncertain ones, 0 elsewhere); ``c[1:]`` is
-    the noise (per metre, SNR variance). The lost and the noisy rays go to
-    ``out[0]`` and ``out[1]``, the sigma to ``out[2]``; returns the counts.
-    The arithmetic loop has no branches (it compiles to SIMD code), the
-    second one only gathers the rays.
+    ``scatter``: the rays under their bound (ascending) with their bounds and
+    scatter probabilities; ``survival``: the uncertain detections with their
+    survival probabilities; ``c``: the certain margin and the noise (per
+    metre, SNR variance). A hard return (a hit without a particle win) is
+    kept when its margin is certain or ``u_detect`` is below its survival
+    probability. ``out`` receives the win rays and contests, the lost rays,
+    the noisy rays and their sigma (and holds two zeroed scratch arrays);
+    returns the three counts. No branches on the random decisions: the
+    arithmetic loop compiles to SIMD code, the others only move data.
     """
+    maybe, bound, p_scatter = scatter
+    uncertain, probability = survival
     sure, per_metre, snr_variance = c
-    lost, noisy, sigma = out
+    win, win_contest, lost, noisy, sigma, outcome, keep_below = out
     zero, one = np.float32(0.0), np.float32(1.0)
     floor = np.float32(_NOISE_FLOOR_M)
-    outcome = np.empty(q_hard.size, dtype=np.uint8)  # 1 lost, 2 noisy
-    for i in range(q_hard.size):
-        hard = (source[i] != 0) & ~won[i]
+    n_win = n_lost = n_noisy = 0
+    for j in range(maybe.size):
+        i, p = maybe[j], p_scatter[j]
+        wins = u[i] < p
+        # Without a win, u rescaled within [p, bound) decides the detection.
+        u_detect[i] = zero if wins else (u[i] - p) / (bound[j] - p)
+        outcome[i] = 3 * wins  # 3: won by a particle
+        win[n_win], win_contest[n_win] = i, contest[i]
+        n_win += wins
+    for j in range(uncertain.size):
+        keep_below[uncertain[j]] = probability[j]
+    for i in range(u.size):
+        hard = (source[i] != 0) & (outcome[i] != 3)
         kept = (q_hard[i] >= sure) | (u_detect[i] < keep_below[i])
         excess = max(one / q_hard[i] - one / q_clear[i], zero)
         sigma[i] = per_metre * range_m[i] + np.sqrt(snr_variance * excess)
-        outcome[i] = (hard & ~kept) + 2 * (hard & kept & (sigma[i] >= floor))
-    n_lost = n_noisy = 0
-    for i in range(q_hard.size):
+        outcome[i] = (hard & ~kept) + 2 * (hard & kept & (sigma[i] >= floor))  # 1 lost, 2 noisy
+    for i in range(u.size):
         lost[n_lost], noisy[n_noisy], sigma[n_noisy] = i, i, sigma[i]
         n_lost += outcome[i] == 1
         n_noisy += outcome[i] == 2
-    return n_lost, n_noisy
+    return n_win, n_lost, n_noisy
 
 
 def _decide(rays: _Rays, table, sky: np.float32, sensor, noise) -> _Decision:
     """:func:`_decide_numpy`, compiled where numba is installed.
 
-    The loops over every ray run in two branch-free kernels; numpy does the
-    rest, on the few rays it concerns, with the twin's own operations (the
-    lookups, the survival probabilities), so the two agree to the bit.
+    The loops over every ray run in two kernels; numpy does the lookups and
+    the survival probabilities, on the rays that need them, with the twin's
+    own operations, so the two agree to the bit.
     """
     if not compiled.enabled():
         return _decide_numpy(rays, table, sky, sensor, noise)
@@ -392,30 +472,38 @@ def _decide(rays: _Rays, table, sky: np.float32, sensor, noise) -> _Decision:
         uncertain,
     )
     maybe, bound, uncertain = maybe[:m], bound[:m], uncertain[: 0 if sharp else k]
+    # Sky rays all face the same particles; look up only the targets.
     p_scatter = np.full(m, sky, dtype=np.float32)
     aimed = rays.source[maybe] != Source.NONE
     p_scatter[aimed] = -np.expm1(
         -table._interpolate(rays.row[maybe[aimed]], rays.range_m[maybe[aimed]])
     )
-    u_maybe = rays.u[maybe]
-    wins = u_maybe < p_scatter
-    win = maybe[wins]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound - p_scatter))
-    won = np.zeros(n, dtype=bool)
-    won[win] = True
-    keep_below = np.zeros(n, dtype=np.float32)
-    if len(uncertain):
-        keep_below[uncertain] = sensor.survival_probability(
-            rays.q_hard[uncertain], rays.q_clear[uncertain]
-        )
+    probability = np.zeros(0, np.float32)
+    if len(uncertain):  # never with a sharp threshold
+        probability = sensor.survival_probability(rays.q_hard[uncertain], rays.q_clear[uncertain])
     c = (sure, np.float32(noise.per_metre), np.float32(noise.snr_variance_m2))
-    out = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.float32)
-    n_lost, n_noisy = _detect_kernel(
-        rays.q_clear, rays.q_hard, rays.range_m, rays.source, won, u_detect, keep_below, c, out
+    index, value = (
+        (np.empty(n, np.intp) for _ in range(3)),
+        (np.empty(n, np.float32) for _ in range(2)),
     )
-    lost, noisy, sigma = out
-    return _Decision(win, rays.contest[win], lost[:n_lost], noisy[:n_noisy], sigma[:n_noisy])
+    (win, lost, noisy), (win_contest, sigma) = index, value
+    out = (win, win_contest, lost, noisy, sigma, np.zeros(n, np.uint8), np.zeros(n, np.float32))
+    n_win, n_lost, n_noisy = _detect_kernel(
+        rays.u,
+        rays.q_clear,
+        rays.q_hard,
+        rays.contest,
+        rays.range_m,
+        rays.source,
+        u_detect,
+        (maybe, bound, p_scatter),
+        (uncertain, probability),
+        c,
+        out,
+    )
+    return _Decision(
+        win[:n_win], win_contest[:n_win], lost[:n_lost], noisy[:n_noisy], sigma[:n_noisy]
+    )
 
 
 @lru_cache(maxsize=64)
@@ -467,9 +555,7 @@ def transform(
 
     r0 = flat.range_m
     two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * r0)  # 0 for sky rays
-    q_clear = sensor.clear_margin(flat.intensity, r0)
-    q_hard = q_clear * two_way
-    contest = np.maximum(q_hard, np.float32(1.0)) * p_min
+    q_clear, q_hard, contest = _margins(flat.intensity, r0, two_way, sensor)
     rays = _Rays(u, r0, flat.source, two_way, q_clear, q_hard, contest, table._row(contest))
     decision = _decide(rays, table, sky, sensor, noise)
 

@@ -190,7 +190,7 @@ def _aabb_half(axes: np.ndarray, half: np.ndarray, is_box: np.ndarray) -> np.nda
     return np.where(is_box[:, None], np.abs(spread).sum(axis=1), np.sqrt((spread**2).sum(axis=1)))
 
 
-def _candidate_groups(image: RangeImage, grid, center: np.ndarray, extent: np.ndarray):
+def _candidate_groups_numpy(image: RangeImage, grid, center: np.ndarray, extent: np.ndarray):
     """Runs of rays, per (beam, volume), that can meet the volume's bounding box.
 
     Each volume's sensor-frame bounding box gives an elevation interval
@@ -228,6 +228,50 @@ def _candidate_groups(image: RangeImage, grid, center: np.ndarray, extent: np.nd
     first = np.ceil(offset / step - 1e-9).astype(np.intp)
     last = np.floor((offset + 2.0 * width[vol]) / step + 1e-9).astype(np.intp)
     return beam, vol, first, np.minimum(np.maximum(last - first + 1, 0), n_az)
+
+
+@compiled.jit
+def _candidate_groups_kernel(elevation, start, step, n_az, center, extent, out):
+    """:func:`_candidate_groups_numpy` on a uniform grid, volume by volume (its float64 operations).
+
+    Writes the groups to the rows of ``out`` (4, B * V) and returns how many.
+    """
+    n_v = center.shape[0]
+    el_lo, el_hi, width, az_c = np.empty(n_v), np.empty(n_v), np.empty(n_v), np.empty(n_v)
+    for v in range(n_v):
+        dist = np.hypot(center[v, 0], center[v, 1])
+        radius = np.hypot(extent[v, 0], extent[v, 1])
+        around = radius >= dist
+        near_xy = 1e-6 if around else dist - radius
+        far_xy = dist + radius
+        z_lo, z_hi = center[v, 2] - extent[v, 2], center[v, 2] + extent[v, 2]
+        el_lo[v] = np.degrees(np.arctan2(z_lo, far_xy if z_lo >= 0 else near_xy))
+        el_hi[v] = np.degrees(np.arctan2(z_hi, near_xy if z_hi >= 0 else far_xy))
+        sine = min(radius / max(dist, 1e-9), 1.0)
+        width[v] = 180.0 if around else np.degrees(np.arcsin(sine))
+        az_c[v] = np.degrees(np.arctan2(center[v, 1], center[v, 0]))
+    g = 0
+    for b in range(elevation.size):
+        for v in range(n_v):
+            if elevation[b] >= el_lo[v] - 1e-9 and elevation[b] <= el_hi[v] + 1e-9:
+                offset = (az_c[v] - width[v] - start[b]) % 360.0
+                first = int(np.ceil(offset / step[b] - 1e-9))
+                last = int(np.floor((offset + 2.0 * width[v]) / step[b] + 1e-9))
+                out[0, g], out[1, g], out[2, g] = b, v, first
+                out[3, g] = min(max(last - first + 1, 0), n_az)
+                g += 1
+    return g
+
+
+def _candidate_groups(image: RangeImage, grid, center: np.ndarray, extent: np.ndarray):
+    """:func:`_candidate_groups_numpy`, compiled where numba is installed (uniform grids)."""
+    if grid is None or not compiled.enabled():
+        return _candidate_groups_numpy(image, grid, center, extent)
+    out = np.empty((4, image.shape[0] * len(center)), dtype=np.intp)
+    g = _candidate_groups_kernel(
+        image.elevation_deg, grid.start_deg, grid.step_deg, image.shape[1], center, extent, out
+    )
+    return tuple(out[:, :g])
 
 
 def _expand(beam, vol, first, count, n_az: int) -> tuple[np.ndarray, np.ndarray]:

@@ -63,7 +63,13 @@ class Returns(NamedTuple):
         self.set(mask, np.inf, 0.0, Source.NONE, -1)
 
     def image(self, template: RangeImage) -> RangeImage:
-        """A new range image with these returns and the template's geometry."""
+        """A new range image with these returns and the template's geometry.
+
+        The arrays become read-only and the image shares them rather than
+        copying them: the last use of a chain's arrays.
+        """
+        for array in self:
+            array.setflags(write=False)
         return template.with_returns(
             range_m=self.range_m,
             intensity=self.intensity,
