@@ -349,11 +349,14 @@ def _nearest_hits_numpy(groups, n_az, direction, frames: _Frames, stop, free_pat
         The volume of the nearest hit (the first pair in order on a tie).
     """
     ray, vol = _expand(*groups, n_az)
-    d, axes = direction[:, ray], frames.axes[vol]
+    d = np.take(direction, ray, axis=1)
+    # A group's pairs share its volume: repeat its rows rather than gather per pair.
+    per_volume = np.concatenate([frames.axes.reshape(-1, 9), frames.origin, frames.half], axis=1)
+    a, origin, half = np.split(np.repeat(per_volume[groups[1]].T, groups[3], axis=1), [9, 12])
     local = np.stack(
-        [axes[:, j, 0] * d[0] + axes[:, j, 1] * d[1] + axes[:, j, 2] * d[2] for j in range(3)]
+        [a[3 * j] * d[0] + a[3 * j + 1] * d[1] + a[3 * j + 2] * d[2] for j in range(3)]
     )
-    pairs = (frames.origin[vol].T, local, frames.half[vol].T)  # (3, k) each
+    pairs = (origin, local, half)  # (3, k) each
     # Box groups come first: one solver per contiguous part.
     split = int(groups[3][frames.is_box[groups[1]]].sum())
     boxes = _box_entry_exit(*(tuple(x[:, :split]) for x in pairs))
