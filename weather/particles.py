@@ -28,6 +28,10 @@ from the memoryless tail ``max(D_p, D_min) + Exp(Lambda)``.
 Otherwise the hard target survives with power ``exp(-2 alpha R0)`` times its
 clear-air value (gradually near the threshold) and gets extra range noise,
 or the ray is lost.
+
+The loops over every ray run as numba kernels where numba is installed
+(:mod:`weather.compiled`; :func:`_decide`, :func:`_margins`,
+:meth:`ScatterTable.sample_range`), otherwise as their numpy twins.
 """
 
 from __future__ import annotations

@@ -190,21 +190,17 @@ def _aabb_half(axes: np.ndarray, half: np.ndarray, is_box: np.ndarray) -> np.nda
     return np.where(is_box[:, None], np.abs(spread).sum(axis=1), np.sqrt((spread**2).sum(axis=1)))
 
 
-def _candidate_groups_numpy(image: RangeImage, grid, center: np.ndarray, extent: np.ndarray):
-    """Runs of rays, per (beam, volume), that can meet the volume's bounding box.
+def _bounding_angles(center: np.ndarray, extent: np.ndarray):
+    """Each volume's elevation interval and azimuth interval (degrees) seen from the sensor.
 
-    Each volume's sensor-frame bounding box gives an elevation interval
-    (its vertical extent over its horizontal distances) and an azimuth
-    interval (the horizontal bounding circle); a beam inside the elevation
-    interval contributes the columns inside the azimuth interval.
+    The elevation interval is the bounding box's vertical extent over its
+    horizontal distances; the azimuth interval ``az_c +- width`` that of its
+    horizontal bounding circle (``width`` 180 when the sensor is inside it).
 
     Returns
     -------
-    beam, vol, first, count : ndarray, shape (g,), intp
-        Group g holds the rays ``beam * A + (first + k) mod A``, k < count, and
-        the volume ``vol`` (an index into ``center``); beam-major order.
+    el_lo, el_hi, az_c, width : ndarray, shape (n,)
     """
-    n_az = image.shape[1]
     dist = np.hypot(center[:, 0], center[:, 1])
     radius = np.hypot(extent[:, 0], extent[:, 1])
     around = radius >= dist  # the sensor is inside the bounding cylinder
@@ -216,12 +212,33 @@ def _candidate_groups_numpy(image: RangeImage, grid, center: np.ndarray, extent:
     width = np.where(
         around, 180.0, np.degrees(np.arcsin(np.minimum(radius / np.maximum(dist, 1e-9), 1.0)))
     )
-    az_c = np.degrees(np.arctan2(center[:, 1], center[:, 0]))
+    return el_lo, el_hi, np.degrees(np.arctan2(center[:, 1], center[:, 0])), width
 
-    el = image.elevation_deg[:, None]
+
+def _candidate_groups_numpy(elevation_deg: np.ndarray, grid, n_az: int, angles):
+    """Runs of rays, per (beam, volume), that can meet the volume's bounding box.
+
+    A beam inside a volume's elevation interval contributes the columns
+    inside its azimuth interval (every column on an irregular grid).
+
+    Parameters
+    ----------
+    elevation_deg : ndarray, shape (B,)
+    grid : _AzimuthGrid or None
+    n_az : int
+    angles : tuple of 4 ndarray, shape (V,)
+        :func:`_bounding_angles`.
+
+    Returns
+    -------
+    beam, vol, first, count : ndarray, shape (g,), intp
+        Group g holds the rays ``beam * A + (first + k) mod A``, k < count, and
+        the volume ``vol``; beam-major order.
+    """
+    el_lo, el_hi, az_c, width = angles
+    el = elevation_deg[:, None]
     beam, vol = np.nonzero((el >= el_lo - 1e-9) & (el <= el_hi + 1e-9))
     if grid is None:
-        # Irregular azimuths: test every column of the candidate beams.
         return beam, vol, np.zeros(len(beam), dtype=np.intp), np.full(len(beam), n_az)
     step = grid.step_deg[beam]
     offset = (az_c[vol] - width[vol] - grid.start_deg[beam]) % 360.0
@@ -231,28 +248,15 @@ def _candidate_groups_numpy(image: RangeImage, grid, center: np.ndarray, extent:
 
 
 @compiled.jit
-def _candidate_groups_kernel(elevation, start, step, n_az, center, extent, out):
-    """:func:`_candidate_groups_numpy` on a uniform grid, volume by volume (its float64 operations).
+def _candidate_groups_kernel(elevation, start, step, n_az, angles, out):
+    """:func:`_candidate_groups_numpy` on a uniform grid, as loops (its float64 operations).
 
     Writes the groups to the rows of ``out`` (4, B * V) and returns how many.
     """
-    n_v = center.shape[0]
-    el_lo, el_hi, width, az_c = np.empty(n_v), np.empty(n_v), np.empty(n_v), np.empty(n_v)
-    for v in range(n_v):
-        dist = np.hypot(center[v, 0], center[v, 1])
-        radius = np.hypot(extent[v, 0], extent[v, 1])
-        around = radius >= dist
-        near_xy = 1e-6 if around else dist - radius
-        far_xy = dist + radius
-        z_lo, z_hi = center[v, 2] - extent[v, 2], center[v, 2] + extent[v, 2]
-        el_lo[v] = np.degrees(np.arctan2(z_lo, far_xy if z_lo >= 0 else near_xy))
-        el_hi[v] = np.degrees(np.arctan2(z_hi, near_xy if z_hi >= 0 else far_xy))
-        sine = min(radius / max(dist, 1e-9), 1.0)
-        width[v] = 180.0 if around else np.degrees(np.arcsin(sine))
-        az_c[v] = np.degrees(np.arctan2(center[v, 1], center[v, 0]))
+    el_lo, el_hi, az_c, width = angles
     g = 0
     for b in range(elevation.size):
-        for v in range(n_v):
+        for v in range(el_lo.size):
             if elevation[b] >= el_lo[v] - 1e-9 and elevation[b] <= el_hi[v] + 1e-9:
                 offset = (az_c[v] - width[v] - start[b]) % 360.0
                 first = int(np.ceil(offset / step[b] - 1e-9))
@@ -264,12 +268,16 @@ def _candidate_groups_kernel(elevation, start, step, n_az, center, extent, out):
 
 
 def _candidate_groups(image: RangeImage, grid, center: np.ndarray, extent: np.ndarray):
-    """:func:`_candidate_groups_numpy`, compiled where numba is installed (uniform grids)."""
+    """:func:`_candidate_groups_numpy` of the volumes ``center``, ``extent``.
+
+    Compiled where numba is installed and the azimuth grid is uniform.
+    """
+    angles = _bounding_angles(center, extent)
     if grid is None or not compiled.enabled():
-        return _candidate_groups_numpy(image, grid, center, extent)
+        return _candidate_groups_numpy(image.elevation_deg, grid, image.shape[1], angles)
     out = np.empty((4, image.shape[0] * len(center)), dtype=np.intp)
     g = _candidate_groups_kernel(
-        image.elevation_deg, grid.start_deg, grid.step_deg, image.shape[1], center, extent, out
+        image.elevation_deg, grid.start_deg, grid.step_deg, image.shape[1], angles, out
     )
     return tuple(out[:, :g])
 

@@ -63,19 +63,22 @@ class Returns(NamedTuple):
         self.set(mask, np.inf, 0.0, Source.NONE, -1)
 
     def image(self, template: RangeImage) -> RangeImage:
-        """A new range image with these returns and the template's geometry.
-
-        The arrays become read-only and the image shares them rather than
-        copying them: the last use of a chain's arrays.
-        """
-        for array in self:
-            array.setflags(write=False)
+        """A new range image with (copies of) these returns and the template's geometry."""
         return template.with_returns(
             range_m=self.range_m,
             intensity=self.intensity,
             source=self.source,
             object_id=self.object_id,
         )
+
+    def into_image(self, template: RangeImage) -> RangeImage:
+        """:meth:`image` without the copies: the arrays become read-only and the image's.
+
+        For the end of a chain of effects, which owns its arrays.
+        """
+        for array in self:
+            array.setflags(write=False)
+        return self.image(template)
 
 
 def source_counts(source: np.ndarray) -> np.ndarray:
@@ -125,7 +128,7 @@ def _changed_pairs(before: np.ndarray, after: np.ndarray) -> np.ndarray:
 
 def on_image(transform, image: RangeImage, params, rng, context) -> RangeImage:
     """Run an array-level model ``transform`` on a range image, returning a new image."""
-    return transform(Returns.of(image), image, params, rng, context).image(image)
+    return transform(Returns.of(image), image, params, rng, context).into_image(image)
 
 
 @dataclass(frozen=True)

@@ -360,7 +360,7 @@ def apply_weather(
         report = EffectReport.between(name, returns.source, after.source, counts)
         reports.append(report)
         returns, counts = after, report.after_counts
-    return WeatherResult(returns.image(image), tuple(reports), _named(before), _named(counts))
+    return WeatherResult(returns.into_image(image), tuple(reports), _named(before), _named(counts))
 
 
 def _named(counts: np.ndarray) -> dict[str, int]:
