@@ -116,12 +116,11 @@ class ScatterTable:
         fr = np.log(np.maximum(range_m, self.range_m[0]) / self.range_m[0]) / math.log(_R_RATIO)
         return np.minimum(fr, len(self.range_m) - 1.000001)
 
-    def bound_probability(self, power_m2: np.ndarray) -> np.ndarray:
-        """Upper bound of the scatter probability at any range (the grid row at or below p)."""
-        return self._bound(self._row(power_m2))
-
     def _bound(self, row: np.ndarray) -> np.ndarray:
-        """:meth:`bound_probability` given the fractional rows of :meth:`_row`."""
+        """Upper bound of the scatter probability at any range, given :meth:`_row` of p.
+
+        The endless ray's probability in the grid row at or below p.
+        """
         return self.endless_probability[np.clip(row, 0, len(self.log10_power) - 1).astype(np.intp)]
 
     def endless_scatter(self, power_m2: float) -> float:
