@@ -28,19 +28,23 @@ from the memoryless tail ``max(D_p, D_min) + Exp(Lambda)``.
 Otherwise the hard target survives with power ``exp(-2 alpha R0)`` times its
 clear-air value (gradually near the threshold) and gets extra range noise,
 or the ray is lost.
+
+The loops over every ray run as numba kernels where numba is installed
+(:mod:`weather.compiled`; :func:`_decide`, :func:`_margins`,
+:meth:`ScatterTable.sample_range`), otherwise as their numpy twins.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
 from sim.scan import Source
-from weather import draws
+from weather import compiled, draws
 from weather.context import SensorCalibration
 from weather.returns import Returns
 
@@ -112,10 +116,12 @@ class ScatterTable:
         fr = np.log(np.maximum(range_m, self.range_m[0]) / self.range_m[0]) / math.log(_R_RATIO)
         return np.minimum(fr, len(self.range_m) - 1.000001)
 
-    def bound_probability(self, power_m2: np.ndarray) -> np.ndarray:
-        """Upper bound of the scatter probability at any range (the grid row at or below p)."""
-        row = np.clip(self._row(power_m2), 0, len(self.log10_power) - 1).astype(np.intp)
-        return self.endless_probability[row]
+    def _bound(self, row: np.ndarray) -> np.ndarray:
+        """Upper bound of the scatter probability at any range, given :meth:`_row` of p.
+
+        The endless ray's probability in the grid row at or below p.
+        """
+        return self.endless_probability[np.clip(row, 0, len(self.log10_power) - 1).astype(np.intp)]
 
     def endless_scatter(self, power_m2: float) -> float:
         """Scatter probability of a ray without a target against ``power_m2``."""
@@ -123,10 +129,14 @@ class ScatterTable:
 
     def lookup(self, power_m2: np.ndarray, range_m: np.ndarray) -> np.ndarray:
         """Bilinear interpolation of ``Lambda`` (clamped to the grid), shape of the inputs."""
+        return self._interpolate(self._row(power_m2), range_m)
+
+    def _interpolate(self, row: np.ndarray, range_m: np.ndarray) -> np.ndarray:
+        """:meth:`lookup` given the fractional rows of :meth:`_row`."""
         n_p, n_r = self.expected.shape
-        fp = np.clip(self._row(power_m2), 0.0, n_p - 1.000001)
+        fp = np.clip(row, 0.0, n_p - 1)
         fr = self._column(range_m)
-        ip, ir = fp.astype(np.intp), fr.astype(np.intp)
+        ip, ir = np.minimum(fp.astype(np.intp), n_p - 2), fr.astype(np.intp)
         wp, wr = fp - ip, fr - ir
         flat = self.expected.ravel()
         base = ip * n_r + ir
@@ -140,11 +150,17 @@ class ScatterTable:
         In the nearest power row, the fraction ``u`` of the cumulative
         integrand up to ``range_m`` is inverted with the row's quantile table.
         """
+        row, column = self._row(power_m2), self._column(range_m)
+        if compiled.enabled():
+            return _sample_range_kernel(row, column, u, self.fraction, self.quantile_m)
+        return self._sample_range(row, column, u)
+
+    def _sample_range(self, row: np.ndarray, column: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`sample_range` given :meth:`_row` and :meth:`_column` (the kernel's twin)."""
         n_p, n_r = self.expected.shape
-        row = np.clip(np.rint(self._row(power_m2)), 0, n_p - 1).astype(np.intp)
-        fr = self._column(range_m)
-        col = fr.astype(np.intp)
-        w = fr - col
+        row = np.clip(np.rint(row), 0, n_p - 1).astype(np.intp)
+        col = column.astype(np.intp)
+        w = column - col
         fraction = self.fraction.ravel()
         at_r0 = fraction[row * n_r + col] * (1 - w) + fraction[row * n_r + col + 1] * w
         n_q = self.quantile_m.shape[1] - 1
@@ -154,6 +170,24 @@ class ScatterTable:
         quantiles = self.quantile_m.ravel()
         base = row * (n_q + 1) + iq
         return quantiles[base] * (1 - wq) + quantiles[base + 1] * wq
+
+
+@compiled.jit
+def _sample_range_kernel(row, column, u, fraction, quantile):
+    """:meth:`ScatterTable._sample_range`, one particle at a time (the same float64 operations)."""
+    n_p = fraction.shape[0]
+    n_q = quantile.shape[1] - 1
+    out = np.empty(u.size)
+    for i in range(u.size):
+        r = int(min(max(np.rint(row[i]), 0.0), n_p - 1))
+        col = int(column[i])
+        w = column[i] - col
+        at_r0 = fraction[r, col] * (1 - w) + fraction[r, col + 1] * w
+        fq = u[i] * at_r0 * n_q
+        iq = min(int(fq), n_q - 1)
+        wq = fq - iq
+        out[i] = quantile[r, iq] * (1 - wq) + quantile[r, iq + 1] * wq
+    return out
 
 
 def threshold_diameter_mm(population: Population, divergence_rad: float, power_m2, range_m):
@@ -220,12 +254,274 @@ def scatter_probability(
     return -np.expm1(-table.lookup(p, np.asarray(range_m, dtype=float)))
 
 
+class RangeNoise(NamedTuple):
+    """Extra range noise of surviving hard returns (beyond their clear-air noise).
+
+    ``sigma = per_metre * R0 + sqrt(snr_variance_m2 * max(1 / q - 1 / q0, 0))`` in
+    metres for a return at range R0 with margin q (q0 in clear air): Goodin's
+    proportional noise, LISA's SNR noise ``dR / sqrt(2 SNR)``, or both.
+    """
+
+    per_metre: float = 0.0
+    snr_variance_m2: float = 0.0
+
+    def sigma_m(self, range_m, margin, clear_margin) -> np.ndarray:
+        """Sigma (m), float32, shape of the inputs (margins > 0)."""
+        excess = np.maximum(1.0 / margin - 1.0 / clear_margin, 0.0)
+        return np.float32(self.per_metre) * range_m + np.sqrt(
+            np.float32(self.snr_variance_m2) * excess
+        )
+
+
+class _Rays(NamedTuple):
+    """What the decision needs per ray, flat, shape (n,) each (float32 unless noted)."""
+
+    u: np.ndarray  # one uniform: the scatter decision, then (rescaled) detection
+    range_m: np.ndarray
+    source: np.ndarray  # uint8
+    two_way: np.ndarray  # two-way transmittance to the hard target (0 for sky rays)
+    q_clear: np.ndarray  # clear-air margin of the hard return (>= 1)
+    q_hard: np.ndarray  # its margin after the loss, q_clear * two_way
+    contest: np.ndarray  # power a particle must beat, max(p_hard, P_min)
+    row: np.ndarray  # table._row(contest)
+
+
+def _margins_numpy(intensity, range_m, two_way, sensor: SensorCalibration):
+    """Clear-air and attenuated margins of the hard returns, and the power a particle must beat.
+
+    Parameters
+    ----------
+    intensity, range_m, two_way : ndarray, shape (n,), float32
+
+    Returns
+    -------
+    q_clear, q_hard, contest : ndarray, shape (n,), float32
+        ``clear_margin``, ``q_clear * two_way`` and ``max(q_hard, 1) * P_min``.
+    """
+    q_clear = sensor.clear_margin(intensity, range_m)
+    q_hard = q_clear * two_way
+    return (
+        q_clear,
+        q_hard,
+        np.maximum(q_hard, np.float32(1.0)) * np.float32(sensor.threshold_power_m2),
+    )
+
+
+@compiled.jit
+def _margins_kernel(intensity, range_m, two_way, scale, p_min, q_clear, q_hard, contest):
+    """:func:`_margins_numpy` in one pass (SIMD) instead of seven."""
+    one = np.float32(1.0)
+    for i in range(intensity.size):
+        q_clear[i] = max(intensity[i] * scale / (range_m[i] * range_m[i]), one)
+        q_hard[i] = q_clear[i] * two_way[i]
+        contest[i] = max(q_hard[i], one) * p_min
+
+
+def _margins(intensity, range_m, two_way, sensor: SensorCalibration):
+    """:func:`_margins_numpy`, compiled where numba is installed."""
+    if not compiled.enabled():
+        return _margins_numpy(intensity, range_m, two_way, sensor)
+    out = tuple(np.empty(intensity.size, np.float32) for _ in range(3))
+    p_min = np.float32(sensor.threshold_power_m2)
+    _margins_kernel(intensity, range_m, two_way, sensor.margin_scale, p_min, *out)
+    return out
+
+
+class _Decision(NamedTuple):
+    """Outcome of the strongest-return decision (indices ascending)."""
+
+    win: np.ndarray  # rays whose strongest return is a particle
+    win_contest_m2: np.ndarray  # float32: the power the particle outshone
+    lost: np.ndarray  # hard returns no longer detected
+    noisy: np.ndarray  # surviving hard returns with range noise
+    sigma_m: np.ndarray  # float32: its standard deviation
+
+
+def _decide_numpy(rays: _Rays, table, sky: np.float32, sensor, noise) -> _Decision:
+    """The decision of every ray (the numpy twin of :func:`_decide`'s kernels).
+
+    Parameters
+    ----------
+    rays : _Rays
+    table : ScatterTable
+    sky : numpy.float32
+        Scatter probability of a ray without a target.
+    sensor : SensorCalibration
+    noise : RangeNoise
+
+    Returns
+    -------
+    _Decision
+    """
+    u, is_hit = rays.u, rays.source != Source.NONE
+    # Lambda grows with the target range, so its value for an endless ray
+    # bounds it: only rays under that bound need the two-dimensional lookup.
+    bound = table._bound(rays.row)
+    maybe = np.flatnonzero(u < bound)
+    # Sky rays all face the same particles; look up only the targets.
+    p_scatter = np.full(len(maybe), sky, dtype=np.float32)
+    aimed = is_hit[maybe]
+    p_scatter[aimed] = -np.expm1(
+        -table._interpolate(rays.row[maybe[aimed]], rays.range_m[maybe[aimed]])
+    )
+    u_maybe = u[maybe]
+    wins = u_maybe < p_scatter
+    win = maybe[wins]
+    # One uniform decides both: without a particle return, u rescaled within
+    # its interval, [p, bound) or [bound, 1), is again uniform for detection.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_detect = (u - bound) / (1.0 - bound)
+        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
+    hard = is_hit.copy()
+    hard[win] = False
+    survive = hard & sensor.survives(rays.q_clear, rays.two_way, u_detect)
+    lost = np.flatnonzero(hard & ~survive)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma = noise.sigma_m(rays.range_m, rays.q_hard, rays.q_clear)
+    noisy = np.flatnonzero(survive & (sigma >= np.float32(_NOISE_FLOOR_M)))
+    return _Decision(win, rays.contest[win], lost, noisy, sigma[noisy])
+
+
+@compiled.jit
+def _bound_kernel(u, row, q_hard, endless, sure, u_detect, maybe, bound, uncertain):
+    """Each ray's bound (``table._bound(row)``) and ``u_detect = (u - bound) / (1 - bound)``.
+
+    The rays with ``u < bound`` and their bounds go to the front of ``maybe``
+    and ``bound``, those whose detection is uncertain (``0 < q_hard < sure``)
+    to the front of ``uncertain``; returns the two counts. Branch-free: the
+    first decision is random.
+    """
+    zero, one = np.float32(0.0), np.float32(1.0)
+    last_row = np.float32(endless.size - 1)
+    m = k = 0
+    for i in range(u.size):
+        b = endless[int(min(max(row[i], zero), last_row))]
+        u_detect[i] = (u[i] - b) / (one - b)
+        maybe[m], bound[m], uncertain[k] = i, b, i
+        m += u[i] < b
+        k += (q_hard[i] > zero) & (q_hard[i] < sure)
+    return m, k
+
+
+@compiled.jit
+def _detect_kernel(
+    u, q_clear, q_hard, contest, range_m, source, u_detect, scatter, survival, c, out
+):
+    """The particle wins, the detection and the range noise, as in :func:`_decide_numpy`.
+
+    ``scatter``: the rays under their bound (ascending) with their bounds and
+    scatter probabilities; ``survival``: the uncertain detections with their
+    survival probabilities; ``c``: the certain margin and the noise (per
+    metre, SNR variance). A hard return (a hit without a particle win) is
+    kept when its margin is certain or ``u_detect`` is below its survival
+    probability. ``out`` receives the win rays and contests, the lost rays,
+    the noisy rays and their sigma (and holds two zeroed scratch arrays);
+    returns the three counts. No branches on the random decisions: the
+    arithmetic loop compiles to SIMD code, the others only move data.
+    """
+    maybe, bound, p_scatter = scatter
+    uncertain, probability = survival
+    sure, per_metre, snr_variance = c
+    win, win_contest, lost, noisy, sigma, outcome, keep_below = out
+    zero, one = np.float32(0.0), np.float32(1.0)
+    floor = np.float32(_NOISE_FLOOR_M)
+    n_win = n_lost = n_noisy = 0
+    for j in range(maybe.size):
+        i, p = maybe[j], p_scatter[j]
+        wins = u[i] < p
+        # Without a win, u rescaled within [p, bound) decides the detection.
+        u_detect[i] = zero if wins else (u[i] - p) / (bound[j] - p)
+        outcome[i] = 3 * wins  # 3: won by a particle
+        win[n_win], win_contest[n_win] = i, contest[i]
+        n_win += wins
+    for j in range(uncertain.size):
+        keep_below[uncertain[j]] = probability[j]
+    for i in range(u.size):
+        hard = (source[i] != 0) & (outcome[i] != 3)
+        kept = (q_hard[i] >= sure) | (u_detect[i] < keep_below[i])
+        excess = max(one / q_hard[i] - one / q_clear[i], zero)
+        sigma[i] = per_metre * range_m[i] + np.sqrt(snr_variance * excess)
+        outcome[i] = (hard & ~kept) + 2 * (hard & kept & (sigma[i] >= floor))  # 1 lost, 2 noisy
+    for i in range(u.size):
+        lost[n_lost], noisy[n_noisy], sigma[n_noisy] = i, i, sigma[i]
+        n_lost += outcome[i] == 1
+        n_noisy += outcome[i] == 2
+    return n_win, n_lost, n_noisy
+
+
+def _decide(rays: _Rays, table, sky: np.float32, sensor, noise) -> _Decision:
+    """:func:`_decide_numpy`, compiled where numba is installed.
+
+    The loops over every ray run in two kernels; numpy does the lookups and
+    the survival probabilities, on the rays that need them, with the twin's
+    own operations, so the two agree to the bit.
+    """
+    if not compiled.enabled():
+        return _decide_numpy(rays, table, sky, sensor, noise)
+    n = rays.u.size
+    sharp = sensor.detection_sigma == 0
+    sure = np.float32(1.0) if sharp else sensor.sure_margin
+    u_detect, bound = np.empty(n, np.float32), np.empty(n, np.float32)
+    maybe, uncertain = np.empty(n, np.intp), np.empty(n, np.intp)
+    m, k = _bound_kernel(
+        rays.u,
+        rays.row,
+        rays.q_hard,
+        table.endless_probability,
+        sure,
+        u_detect,
+        maybe,
+        bound,
+        uncertain,
+    )
+    maybe, bound, uncertain = maybe[:m], bound[:m], uncertain[: 0 if sharp else k]
+    # Sky rays all face the same particles; look up only the targets.
+    p_scatter = np.full(m, sky, dtype=np.float32)
+    aimed = rays.source[maybe] != Source.NONE
+    p_scatter[aimed] = -np.expm1(
+        -table._interpolate(rays.row[maybe[aimed]], rays.range_m[maybe[aimed]])
+    )
+    probability = np.zeros(0, np.float32)
+    if len(uncertain):  # never with a sharp threshold
+        probability = sensor.survival_probability(rays.q_hard[uncertain], rays.q_clear[uncertain])
+    c = (sure, np.float32(noise.per_metre), np.float32(noise.snr_variance_m2))
+    index, value = (
+        (np.empty(n, np.intp) for _ in range(3)),
+        (np.empty(n, np.float32) for _ in range(2)),
+    )
+    (win, lost, noisy), (win_contest, sigma) = index, value
+    out = (win, win_contest, lost, noisy, sigma, np.zeros(n, np.uint8), np.zeros(n, np.float32))
+    n_win, n_lost, n_noisy = _detect_kernel(
+        rays.u,
+        rays.q_clear,
+        rays.q_hard,
+        rays.contest,
+        rays.range_m,
+        rays.source,
+        u_detect,
+        (maybe, bound, p_scatter),
+        (uncertain, probability),
+        c,
+        out,
+    )
+    return _Decision(
+        win[:n_win], win_contest[:n_win], lost[:n_lost], noisy[:n_noisy], sigma[:n_noisy]
+    )
+
+
+@lru_cache(maxsize=64)
+def _sky_scatter(population, divergence_rad, blind_range_m, power_m2) -> np.float32:
+    """Scatter probability of a ray without a target against ``power_m2`` (cached)."""
+    table = scatter_table(population, divergence_rad, blind_range_m)
+    return np.float32(table.endless_scatter(power_m2))
+
+
 def transform(
     returns: Returns,
     population: Population,
     source: Source,
     blind_range_m: float,
-    extra_noise_m: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    noise: RangeNoise,
     rng: np.random.Generator,
     sensor: SensorCalibration,
 ) -> Returns:
@@ -240,10 +536,9 @@ def transform(
         Label of particle returns (RAIN, SNOW).
     blind_range_m : float
         Particles closer than this are not seen (bistatic overlap).
-    extra_noise_m : callable
-        ``(range_m, margin, clear_margin) -> sigma_m`` of the range noise added
-        to surviving hard returns, shapes (n,). Noise below 1 mm (half the
-        2 mm range resolution of Velodyne packets) is not drawn.
+    noise : RangeNoise
+        Range noise added to surviving hard returns. Noise below 1 mm (half
+        the 2 mm range resolution of Velodyne packets) is not drawn.
     rng : numpy.random.Generator
         Draws one uniform per ray (the scatter, then the detection decision),
         then per particle return a uniform and an exponential, and per noisy
@@ -255,72 +550,43 @@ def transform(
     Returns
     """
     flat = returns.flat()
-    n = flat.range_m.size
-    u = draws.uniform(rng, n)
-    table = scatter_table(population, sensor.beam_divergence_rad, blind_range_m)
+    u = draws.uniform(rng, flat.range_m.size)
+    divergence = sensor.beam_divergence_rad
+    table = scatter_table(population, divergence, blind_range_m)
     p_min = np.float32(sensor.threshold_power_m2)
+    sky = _sky_scatter(population, divergence, blind_range_m, p_min)
 
-    is_hit = flat.source != Source.NONE
     r0 = flat.range_m
     two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * r0)  # 0 for sky rays
-    q_clear = sensor.clear_margin(flat.intensity, r0)
-    q_hard = q_clear * two_way
-    contest = np.maximum(q_hard, np.float32(1.0)) * p_min
-    # Lambda grows with the target range, so its value for an endless ray
-    # bounds it: only rays under that bound need the two-dimensional lookup.
-    bound = table.bound_probability(contest)
-    maybe = np.flatnonzero(u < bound)
-    # Sky rays all face the same particles; look up only the targets.
-    p_scatter = np.full(len(maybe), table.endless_scatter(p_min), dtype=np.float32)
-    aimed = np.flatnonzero(is_hit[maybe])
-    p_scatter[aimed] = -np.expm1(-table.lookup(contest[maybe[aimed]], r0[maybe[aimed]]))
-    u_maybe = u[maybe]
-    wins = u_maybe < p_scatter
-    win_rays = maybe[wins]
-    # One uniform decides both: without a particle return, u rescaled within
-    # its interval, [p, bound) or [bound, 1), is again uniform for detection.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u_detect = (u - bound) / (1.0 - bound)
-        u_detect[maybe] = np.where(wins, 0.0, (u_maybe - p_scatter) / (bound[maybe] - p_scatter))
-    won = np.zeros(n, dtype=bool)
-    won[win_rays] = True
-    hard = is_hit & ~won
-    survive = hard & sensor.survives(q_clear, two_way, u_detect)
-    lost = np.flatnonzero(hard & ~survive)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sigma = extra_noise_m(r0, q_hard, q_clear)
-    noisy = np.flatnonzero(survive & (sigma >= _NOISE_FLOOR_M))
+    q_clear, q_hard, contest = _margins(flat.intensity, r0, two_way, sensor)
+    rays = _Rays(u, r0, flat.source, two_way, q_clear, q_hard, contest, table._row(contest))
+    decision = _decide(rays, table, sky, sensor, noise)
 
     # The winning particles: range, diameter, power.
-    p_win, r_lim = contest[win_rays].astype(np.float64), r0[win_rays]
-    r_part = table.sample_range(p_win, r_lim, rng.random(len(win_rays)))
-    divergence = sensor.beam_divergence_rad
+    win = decision.win
+    p_win, r_lim = decision.win_contest_m2.astype(np.float64), r0[win]
+    r_part = table.sample_range(p_win, r_lim, rng.random(len(win)))
     diameter = (
         np.maximum(
             threshold_diameter_mm(population, divergence, p_win, r_part),
             population.min_diameter_mm,
         )
-        + draws.exponential(rng, len(win_rays)) / population.slope_per_mm
+        + draws.exponential(rng, len(win)) / population.slope_per_mm
     )
     power = particle_power_m2(population, divergence, diameter, r_part).astype(np.float32)
     r_part = r_part.astype(np.float32)
 
-    out = returns.copy()
-    o = out.flat()
-    o.intensity[...] = flat.intensity * two_way
-    o.range_m[noisy] = np.maximum(
-        r0[noisy] + sigma[noisy] * draws.normal(rng, len(noisy)), np.float32(sensor.min_range_m)
+    out = Returns(r0.copy(), flat.intensity * two_way, flat.source.copy(), flat.object_id.copy())
+    noisy = decision.noisy
+    out.range_m[noisy] = np.maximum(
+        r0[noisy] + decision.sigma_m * draws.normal(rng, len(noisy)),
+        np.float32(sensor.min_range_m),
     )
-    o.drop(lost)
-    o.set(win_rays, r_part, sensor.intensity_of(power, r_part), source)
-    return out
+    out.drop(decision.lost)
+    out.set(win, r_part, sensor.intensity_of(power, r_part), source)
+    return Returns(*(a.reshape(returns.range_m.shape) for a in out))
 
 
-def snr_noise_m(sensor: SensorCalibration):
+def snr_noise_m(sensor: SensorCalibration) -> RangeNoise:
     """LISA's range noise ``dR / sqrt(2 SNR)``, minus what the clear-air return already had."""
-    var = np.float32(sensor.range_accuracy_m**2 / 2)
-
-    def sigma(range_m, margin, clear_margin):
-        return np.sqrt(var * np.maximum(1.0 / margin - 1.0 / clear_margin, 0.0)).astype(np.float32)
-
-    return sigma
+    return RangeNoise(snr_variance_m2=sensor.range_accuracy_m**2 / 2)
