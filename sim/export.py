@@ -94,30 +94,18 @@ def frame_labels(
     bbox, trunc = image_boxes(dims, loc, ry, config.calib.P2)
     in_view = (trunc < 1.0) & (bbox[:, 3] - bbox[:, 1] > 0)
     keep = in_view if config.fov == "front" else np.ones(len(boxes), bool)
-    types = np.where(hits > 0, boxes.labels, "DontCare")
-    bbox = np.where(in_view[:, None], bbox, 0.0)
-    occluded = np.where(hits > 0, occlusion_level(visible_fraction), -1)
+    seen = hits > 0
+    types = np.where(seen, boxes.labels, "DontCare")
+    # KITTI writes DontCare with placeholder 3D fields.
     objects = KittiObjects(
         types,
-        np.where(hits > 0, np.round(trunc, 2), -1.0),
-        occluded,
-        np.where(hits > 0, observation_angle(loc, ry), -10.0),
-        bbox,
-        dims,
-        loc,
-        ry,
-    )
-    # KITTI writes DontCare with placeholder 3D fields.
-    dc = types == "DontCare"
-    objects = KittiObjects(
-        objects.type,
-        objects.truncated,
-        objects.occluded,
-        objects.alpha,
-        objects.bbox,
-        np.where(dc[:, None], -1.0, objects.dimensions),
-        np.where(dc[:, None], -1000.0, objects.location),
-        np.where(dc, -10.0, objects.rotation_y),
+        np.where(seen, np.round(trunc, 2), -1.0),
+        np.where(seen, occlusion_level(visible_fraction), -1),
+        np.where(seen, observation_angle(loc, ry), -10.0),
+        np.where(in_view[:, None], bbox, 0.0),
+        np.where(seen[:, None], dims, -1.0),
+        np.where(seen[:, None], loc, -1000.0),
+        np.where(seen, ry, -10.0),
     )
     return objects.subset(keep)
 

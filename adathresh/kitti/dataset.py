@@ -83,6 +83,9 @@ class DetectionSet:
     det: dict[str, KittiObjects]
     calibs: dict[str, Calibration] | None
 
+    def calib(self, fid: str) -> Calibration | None:
+        return None if self.calibs is None else self.calibs[fid]
+
     def scores_and_distances(self, classes: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         """Scores and distances (metres) of all detections of ``classes``, each shape (n,)."""
         scores, dists = [], []
@@ -90,7 +93,7 @@ class DetectionSet:
             obj = self.det[fid]
             obj = obj.subset(np.isin(obj.type, list(classes)))
             scores.append(obj.score)
-            dists.append(object_distances(obj, None if self.calibs is None else self.calibs[fid]))
+            dists.append(object_distances(obj, self.calib(fid)))
         if not sum(len(s) for s in scores):
             raise InputError(f"no detections of class {', '.join(classes)}")
         return np.concatenate(scores), np.concatenate(dists)
@@ -170,10 +173,7 @@ def apply_directory(
         ``n_frames``, ``n_in``, ``n_kept`` and ``distance_frame``.
     """
     dets = load_detections(det_dir, calib_dir, progress)
-    kept = {
-        fid: filter_objects(obj, model, None if dets.calibs is None else dets.calibs[fid], mode)
-        for fid, obj in dets.det.items()
-    }
+    kept = {fid: filter_objects(obj, model, dets.calib(fid), mode) for fid, obj in dets.det.items()}
 
     def write(tmp: Path):
         for fid, obj in kept.items():
