@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 EXTRAS ?= dev,fast,viz
 PYTEST_ARGS ?=
 
-.PHONY: install demo test test-full lint bench docs docs-timings clean
+.PHONY: install demo test test-full lint bench docs docs-timings docs-detector clean
 
 $(PY):
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is required, found " + sys.version.split()[0])'
@@ -45,6 +45,11 @@ docs: install
 # Also reruns the benchmarks whose timings the README quotes (about a minute).
 docs-timings: install
 	$(PY) -m scenarios.docs --timings
+
+# The mock detector's Table 1 and clutter tables (docs/detector.json), then the README.
+docs-detector: install
+	$(PY) -m scenarios.detector_tables -o docs/detector.json
+	$(PY) -m scenarios.docs
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache .ruff_cache

@@ -7,7 +7,8 @@ import numpy as np
 
 from benchmarks.bench_raycast import one_cpu
 from benchmarks.harness import best_time_s, result
-from scenarios.scan import ScanSpec, Simulation
+from scenarios.pipeline import Pipeline
+from scenarios.scan import ScanSpec
 from sim.raycast import cast_sweep
 from sim.traffic import BUSY_HIGHWAY
 from sim.traffic.statistics import follow_lane
@@ -21,7 +22,7 @@ def _setup(rig: str):
         seed=0,
         traffic=BUSY_HIGHWAY,
     )
-    sim = Simulation(spec)
+    sim = Pipeline(spec.episode(), closed_loop=False)
     state = sim.traffic.reset(0)
     for _ in range(20):  # let traffic settle around the ego
         state = sim.traffic.step(follow_lane(state, 25.0))
@@ -30,7 +31,7 @@ def _setup(rig: str):
 
 def bench_rig(rig: str) -> list[dict]:
     sim, state = _setup(rig)
-    frame = sim.frame(0, state, occlusion=False)
+    frame = sim.sense(0, state)
     n_near = len(frame.object_ids)
 
     def cast_only():
@@ -53,7 +54,7 @@ def bench_rig(rig: str) -> list[dict]:
             cast_sweep(scene.primitives.transformed(np.linalg.inv(pose @ mount)), sensor)
 
     with one_cpu():
-        render = best_time_s(lambda: sim.frame(0, state, occlusion=False), repeat=5)
+        render = best_time_s(lambda: sim.sense(0, state), repeat=5)
         cast = best_time_s(cast_only, repeat=5)
     return [
         result(

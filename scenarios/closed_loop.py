@@ -40,12 +40,12 @@ import importlib.util
 import json
 import logging
 import os
+import re
 import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
-from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
@@ -75,6 +75,7 @@ from scenarios.safety import (
     runs,
 )
 from sim.control import ego_limits
+from sim.lidar import rig_preset
 from sim.scan import Source
 from weather import parse_spec
 
@@ -416,10 +417,13 @@ class EpisodeRunner:
     First, once per kind of episode (:func:`_kernels`) and process, the numba
     warm-up of the module docstring (skipped without numba or when
     :func:`warm_marker` exists); then the episode, returning its record, or
-    with ``details`` the pair (record, :class:`EpisodeDetails`).
+    with ``details`` the pair (record, :class:`EpisodeDetails`). With
+    ``frames_dir``, the episode's frames are written there as well
+    (:func:`simulate_with_frames`).
     """
 
     details: bool = False
+    frames_dir: str | None = None
 
     def __call__(self, spec: EpisodeSpec):
         kind = _kernels(spec)
@@ -433,7 +437,67 @@ class EpisodeRunner:
                         run_episode(replace(spec, duration_s=DT_S))
                         marker.touch()
             _warm.add(kind)
-        return simulate(spec, details=True) if self.details else run_episode(spec)
+        return self.serial(spec)
+
+    def serial(self, spec: EpisodeSpec):
+        """The episode in this process, without the warm-up."""
+        if self.frames_dir is not None:
+            result = simulate_with_frames(spec, Path(self.frames_dir), self.details)
+        else:
+            result = simulate(spec, details=self.details)
+        return result if self.details else result[0]
+
+
+def frames_dir_name(spec: EpisodeSpec) -> str:
+    """The folder of an episode's frames: its identity, readable, unique within a run.
+
+    A filter file is named by its stem and a hash of its full path.
+    """
+    filter_ = spec.filter
+    if Path(filter_).suffix == ".json":
+        digest = hashlib.sha1(filter_.encode()).hexdigest()[:6]
+        filter_ = f"{Path(filter_).stem}-{digest}"
+    parts = (spec.scenario, spec.weather, spec.rig, filter_, f"s{spec.seed}")
+    return "_".join(re.sub(r"[^A-Za-z0-9_.=:+-]", "-", p) for p in parts)
+
+
+def simulate_with_frames(
+    spec: EpisodeSpec, frames_dir: Path, details: bool = False
+) -> tuple[EpisodeRecord, EpisodeDetails | None]:
+    """:func:`simulate`, writing every frame into ``frames_dir/<frames_dir_name>/``.
+
+    The folder is a KITTI dataset (:func:`scenarios.scan.export_sweep`:
+    ``velodyne``, ``label_2``, ``calib``, ``points``) with the detector's
+    scored boxes of every frame in ``detections/`` (before the filter, so
+    ``adathresh eval`` and ``fit`` can use them); it appears complete or not
+    at all. The oracle senses nothing: its episodes write no frames.
+    """
+    if spec.filter == ORACLE:
+        return simulate(spec, details=details)
+    from adathresh.atomic import write_tree_atomic
+    from scenarios.scan import export_sweep
+    from sim.export import ExportConfig
+
+    export, rig = ExportConfig(), rig_preset(spec.rig)
+    result: list = []
+
+    def write(tmp: Path) -> None:
+        def on_frame(frame: Frame) -> None:
+            export_sweep(tmp, frame, rig, export, spec.backend, frame.detections.boxes)
+
+        result.append(simulate(spec, on_frame, details))
+        if result[0][0].error is not None:
+            raise _EpisodeFailed
+
+    try:
+        write_tree_atomic(frames_dir / frames_dir_name(spec), write, force=True)
+    except _EpisodeFailed:
+        pass  # the record says why; a failed episode's frames are not kept
+    return result[0]
+
+
+class _EpisodeFailed(Exception):
+    """An episode's record has an error: its half-written frames are dropped."""
 
 
 run_in_worker = EpisodeRunner()
@@ -446,22 +510,23 @@ def run_episodes(
     progress: Callable[[Iterable, int], Iterable] | None = None,
     backend: Backend | None = None,
     details_dir: str | os.PathLike | None = None,
+    frames_dir: str | os.PathLike | None = None,
 ) -> list[EpisodeRecord]:
     """Run many episodes on a backend (default: ``workers`` local processes).
 
     Each finished record is appended to ``records_path`` (one JSON line) as
     it arrives, and with ``details_dir`` its :class:`EpisodeDetails` is
-    saved there (:meth:`EpisodeDetails.file_name`); the returned list is in
-    the order of ``specs``.
+    saved there (:meth:`EpisodeDetails.file_name`); with ``frames_dir``
+    each episode's frames are written there (:func:`simulate_with_frames`).
+    The returned list is in the order of ``specs``.
     """
     backend = backend or Backend("local", workers)
     serial = backend.name == "local" and (backend.workers == 1 or len(specs) == 1)
-    if serial:
-        func = partial(simulate, details=True) if details_dir else run_episode
-    else:
-        func = EpisodeRunner(details=details_dir is not None)
-    if details_dir is not None:
-        Path(details_dir).mkdir(parents=True, exist_ok=True)
+    runner = EpisodeRunner(details_dir is not None, None if frames_dir is None else str(frames_dir))
+    func = runner.serial if serial else runner
+    for folder in (details_dir, frames_dir):
+        if folder is not None:
+            Path(folder).mkdir(parents=True, exist_ok=True)
     out: list[EpisodeRecord | None] = [None] * len(specs)
     sink = open(records_path, "a") if records_path is not None else None  # noqa: SIM115
     try:
@@ -536,12 +601,14 @@ def run_to_directory(
     backend: Backend | None = None,
     resume: bool = False,
     details: bool = False,
+    frames: bool = False,
 ):
     """Run episodes into ``out_dir``: ``manifest.json`` first, ``records.jsonl`` as they finish,
     ``summary.json`` at the end (with the intervals of :func:`scenarios.safety.aggregate`).
 
     With ``details``, each episode's :class:`EpisodeDetails` goes to
-    ``out_dir/details/`` (for :mod:`scenarios.report`). With ``resume``,
+    ``out_dir/details/`` (for :mod:`scenarios.report`); with ``frames``, its
+    frames go to ``out_dir/frames/`` (:func:`simulate_with_frames`). With ``resume``,
     ``out_dir`` holds an interrupted run of the same episodes
     (:func:`finished_records`): its records are kept, and only the episodes
     without one run, so that none is lost and none is recorded twice.
@@ -573,7 +640,10 @@ def run_to_directory(
     if resume:
         log.info("resuming: %d of %d episodes done, %d to run", len(done), len(specs), len(todo))
     details_dir = out / "details" if details else None
-    for record in run_episodes(todo, records_path, workers, progress, backend, details_dir):
+    frames_dir = out / "frames" if frames else None
+    for record in run_episodes(
+        todo, records_path, workers, progress, backend, details_dir, frames_dir
+    ):
         done[run_key(record)] = record
     records = [done[k] for k in keys if k in done]
     groups = aggregate(records)

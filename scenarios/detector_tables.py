@@ -179,8 +179,11 @@ def format_clutter(record: dict) -> str:
             if s["score_median"] is not None
             else "-"
         )
+        factor = _cell(r["factor_over_clear"], 1)
+        if r["factor_over_clear"] is None and s["fp_per_frame"] > 0:
+            factor = "inf (none in clear air)"
         lines.append(
-            f"| {r['scenario']} | {s['fp_per_frame']:.3f} | {_cell(r['factor_over_clear'], 1)} | "
+            f"| {r['scenario']} | {s['fp_per_frame']:.3f} | {factor} | "
             f"{sources} | {where} | {p['fp_per_frame']:.3f} |"
         )
     return "\n".join(lines) + "\n"

@@ -38,6 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 FIGURES = ROOT / "docs" / "figures"
 TIMINGS = ROOT / "docs" / "timings.json"
+DETECTOR = ROOT / "docs" / "detector.json"
+"""The detector's acceptance tables (``make docs-detector`` writes them, minutes of simulation)."""
 FIDELITY = ROOT / "docs" / "fidelity.json"
 """The record of ``python -m scenarios.fidelity`` on the real KITTI frames (README "Fidelity")."""
 KITTI_REAL = ROOT.parent / "shared" / "data" / "kitti_real"
@@ -135,10 +137,29 @@ def fidelity_tables() -> str:
     return format_tables(json.loads(FIDELITY.read_text()))
 
 
+def detector_tables() -> str:
+    """The mock detector's Table 1 and clutter tables recorded in :data:`DETECTOR`."""
+    import json
+
+    from scenarios.detector_tables import format_clutter, format_table1
+
+    if not DETECTOR.is_file():
+        return "No detector tables recorded yet: run `make docs-detector`.\n"
+    record = json.loads(DETECTOR.read_text())
+    version = record["code_version"]
+    commit = (version["git"] or "?")[:12] + (" with local changes" if version["dirty"] else "")
+    head = (
+        f"Recorded at git {commit}: {record['frames_per_run']} frames per run, held-out seeds "
+        f"{', '.join(map(str, record['holdout_seeds']))}, car rig, KITTI's front camera view.\n\n"
+    )
+    return head + format_table1(record) + "\n" + format_clutter(record)
+
+
 BLOCKS: dict[str, Callable[[], str]] = {
     "threshold-table": threshold_table,
     "timings": timings_table,
     "fidelity": fidelity_tables,
+    "detector": detector_tables,
 }
 """README block name -> the function whose output it is."""
 

@@ -454,16 +454,16 @@ def weather_tables(rig: str = "car_1x32", frames: int = 3, seed: int = 0) -> dic
     road, on rays that the carrying vehicle's body blocks, and the median,
     95th percentile and share of zeros of the intensity per source.
     """
-    from scenarios.scan import ScanSpec, Simulation
+    from scenarios.pipeline import Pipeline
+    from scenarios.scan import ScanSpec
 
     out = {"rig": rig, "frames": frames, "seed": seed, "specs": {}}
     for spec in WEATHER_SPECS:
-        simulation = Simulation(
-            ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=spec)
-        )
+        scan = ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=spec)
+        simulation = Pipeline(scan.episode(), closed_loop=False)
         counts = {"points": 0, "beyond_range": 0, "below_road": 0, "on_blocked_rays": 0}
         intensity: dict[str, list] = {}
-        for frame in simulation.frames(occlusion=False):
+        for frame in simulation.sweeps():
             for image, mount in zip(frame.images, simulation.rig.poses, strict=True):
                 hit = image.hit
                 cloud = image.to_points()

@@ -157,8 +157,8 @@ class EpisodeSpec:
 
 
 @dataclass(frozen=True)
-class Frame:
-    """One frame of the loop, everything the stages produced.
+class Sweep:
+    """What the rig sensed in one frame, with the ground truth beside it.
 
     Attributes
     ----------
@@ -166,6 +166,7 @@ class Frame:
     state : TrafficState
         The traffic when the sweep was taken.
     vehicle_to_world : ndarray, shape (4, 4)
+        Pose of the ego's vehicle frame (rear axle on the ground).
     scene : Scene or None
         None for the oracle (nothing is raycast).
     images : list of RangeImage
@@ -173,8 +174,30 @@ class Frame:
     cloud : PointCloud
         All returns in the vehicle frame (with ground truth, for evaluation).
     objects : Boxes3D
-        Labelled vehicles in the vehicle frame (KITTI types).
+        The vehicles within the sensors' reach in the vehicle frame (KITTI types).
     object_ids : ndarray of int64, shape (n,)
+        Their actor ids.
+    actors : tuple of sim.traffic.states.Actor
+        The same vehicles as the traffic reports them (speeds included).
+    """
+
+    index: int
+    state: TrafficState
+    vehicle_to_world: np.ndarray
+    scene: Scene | None
+    images: list
+    cloud: PointCloud
+    objects: Boxes3D
+    object_ids: np.ndarray
+    actors: tuple
+
+
+@dataclass(frozen=True)
+class Frame(Sweep):
+    """One frame of the loop: the :class:`Sweep` and what perception and planning made of it.
+
+    Attributes
+    ----------
     detections : Detections or None
         The detector's output in the vehicle frame (None for the oracle).
     kept : ndarray of bool, shape (m,)
@@ -195,14 +218,6 @@ class Frame:
         Acceleration applied until the next frame (0 with the planner off).
     """
 
-    index: int
-    state: TrafficState
-    vehicle_to_world: np.ndarray
-    scene: Scene | None
-    images: list
-    cloud: PointCloud
-    objects: Boxes3D
-    object_ids: np.ndarray
     detections: Detections | None
     kept: np.ndarray
     obstacles: Obstacles
@@ -323,6 +338,13 @@ class Pipeline:
             yield frame
             state = self._timed("traffic", self.traffic.step, frame.accel_mps2)
 
+    def sweeps(self) -> Iterator[Sweep]:
+        """Every sweep of the episode with the ego holding its speed (``adathresh scan``)."""
+        state = self._timed("traffic", self.traffic.reset, self.traffic_seed)
+        for index in range(self.spec.frames):
+            yield self.sense(index, state)
+            state = self._timed("traffic", self.traffic.step, 0.0)
+
     def step(self, index: int, state: TrafficState, memory: LoopState):
         """One frame at ``state``; returns the frame and what the next frame remembers."""
         frame, memory = self.perceive(index, state, memory)
@@ -337,39 +359,39 @@ class Pipeline:
         accel, memory = self.act(ego_plan.accel_mps2, memory)
         return replace(frame, plan=ego_plan, oracle=oracle_plan, accel_mps2=accel), memory
 
-    def perceive(self, index: int, state: TrafficState, memory: LoopState):
-        """Everything up to the planner: scene, raycast, weather, points, detect, filter, track."""
+    def sense(self, index: int, state: TrafficState) -> Sweep:
+        """Scene, raycast, weather and points at ``state``, and the ground truth."""
         pose = self.vehicle_to_world(state)
-        scene, vehicles = self._timed("scene", self.scene, state)
+        scene, near = self._timed("scene", self.scene, state)
         images = self._timed("raycast", self.raycast, scene, pose, state) if scene else []
         images = self._timed("weather", self.apply_weather, images, pose, state, index)
         cloud = self._timed("points", merged_cloud, images)
-        objects, object_ids = self.ground_truth(state, pose, vehicles)
-        truth = self.true_obstacles(state, pose, vehicles)
-        detections = self._timed("detect", self.detect, cloud, index) if scene else None
-        kept = self._timed("filter", self.keep, detections)
-        if detections is None:  # the oracle filter: perception is the ground truth
+        objects, object_ids = self.ground_truth(state, pose, near)
+        return Sweep(index, state, pose, scene, images, cloud, objects, object_ids, tuple(near))
+
+    def perceive(self, index: int, state: TrafficState, memory: LoopState):
+        """Everything up to the planner: the sweep, then detect, filter and track."""
+        sweep = self.sense(index, state)
+        truth = self.true_obstacles(state, sweep.vehicle_to_world, sweep.actors)
+        if sweep.scene is None:  # the oracle filter: perception is the ground truth
+            detections, kept = None, np.zeros(0, bool)
             obstacles, sources = truth, dict.fromkeys(truth.ids.tolist(), ("VEHICLE",))
         else:
-            obstacles, tracker = self._timed("track", self.track, detections, kept, pose, state,
+            detections = self._timed("detect", self.detect, sweep.cloud, index)
+            kept = self._timed("filter", self.keep, detections)
+            obstacles, tracker = self._timed("track", self.track, detections, kept,
+                                             sweep.vehicle_to_world, state,
                                              memory.tracker)  # fmt: skip
             memory = replace(memory, tracker=tracker)
-            sources = self._track_sources(obstacles, detections, cloud)
+            sources = self._track_sources(obstacles, detections, sweep.cloud)
         frame = Frame(
-            index,
-            state,
-            pose,
-            scene,
-            images,
-            cloud,
-            objects,
-            object_ids,
-            detections,
-            kept,
-            obstacles,
-            truth,
-            sources,
-            self.collides(state, truth),
+            **vars(sweep),
+            detections=detections,
+            kept=kept,
+            obstacles=obstacles,
+            truth=truth,
+            obstacle_sources=sources,
+            collision=self.collides(state, truth),
         )
         return frame, memory
 
@@ -396,9 +418,13 @@ class Pipeline:
         if self.oracle_only:
             return None, near
         vehicles = [_vehicle_box(a, self._reflectivity(a.actor_id)) for a in near]
-        body = _vehicle_box(ego, 0.0)  # the traffic's ego has the rig vehicle's body
         window = (ego.x_m - self.reach_m, ego.x_m + self.reach_m)
-        return assemble(self.static, vehicles, body, window), near
+        return assemble(self.static, vehicles, self.ego_body(state), window), near
+
+    def ego_body(self, state: TrafficState) -> VehicleBox:
+        """The ego's own body in the scene (occludes, returns nothing): the traffic's ego,
+        which has the rig vehicle's footprint (:meth:`TrafficConfig.for_rig`)."""
+        return _vehicle_box(state.ego, 0.0)
 
     def raycast(self, scene: Scene, pose: np.ndarray, state: TrafficState) -> list[RangeImage]:
         """One sweep of every sensor (range noise from each sensor's stream)."""
@@ -446,10 +472,8 @@ class Pipeline:
         """The filter's d: horizontal distance from the rig's export origin, metres."""
         return np.hypot(*(boxes.centers[:, :2] - self.sensor_origin_xy).T)
 
-    def keep(self, detections: Detections | None) -> np.ndarray:
+    def keep(self, detections: Detections) -> np.ndarray:
         """Which detections pass the threshold filter."""
-        if detections is None:
-            return np.zeros(0, bool)
         boxes = detections.boxes
         return keep_mask(self.filter, boxes.scores, self.distances(boxes), boxes.labels)
 

@@ -337,15 +337,18 @@ def resolution_of(sensor) -> SensorResolution:
 def default_config(rig: str = "car_1x32") -> DetectorConfig:
     """The calibrated configuration shipped for ``rig`` (``sim/data/detector_<rig>.json``).
 
-    For a rig without a file: the code's defaults (uncalibrated) with the
-    resolution of the rig's sensor (the starting point of ``adathresh calibrate``).
+    For a rig without a file: the car rig's calibration with the resolution of
+    the rig's own sensor, the starting point ``adathresh calibrate --rig`` uses
+    (the score function's objective has degenerate minima far from a
+    detector that already works).
     """
     path = DATA_DIR / f"detector_{rig}.json"
     if path.is_file():
         return DetectorConfig.load(path)
     from sim.lidar import rig_preset
 
-    return DetectorConfig(resolution=resolution_of(rig_preset(rig).sensors[0]))
+    base = DetectorConfig.load(DATA_DIR / "detector_car_1x32.json")
+    return base.replace(resolution=resolution_of(rig_preset(rig).sensors[0]))
 
 
 # ------------------------------------------------------------------- output

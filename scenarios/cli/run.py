@@ -90,6 +90,12 @@ def add_arguments(p) -> None:
         action="store_true",
         help="also write each episode's detections and events (details/) for `adathresh report`",
     )
+    p.add_argument(
+        "--frames-out",
+        action="store_true",
+        help="also write each episode's frames as a KITTI dataset with the detector's "
+        "scored boxes (frames/<episode>/; not for the oracle, which senses nothing)",
+    )
     p.add_argument("--workers", type=count, default=1, help="worker processes")
     output_option(p, "dir", "OUTDIR")
 
@@ -151,6 +157,7 @@ def run(args) -> int:
         progress(args, "running", "episodes"),
         sys.argv,
         details=args.details,
+        frames=args.frames_out,
     )
     print(format_summary(groups))
     failed = [r for r in records if not r.ran]

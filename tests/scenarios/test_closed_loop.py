@@ -117,6 +117,29 @@ def test_run_command_writes_records_summary_and_manifest(tmp_path, capsys):
     assert "phantom /1000 km" in text and "<=" in text
 
 
+def test_run_frames_out_writes_each_episode_as_a_kitti_dataset_that_eval_reads(tmp_path, capsys):
+    out = tmp_path / "run"
+    code, _, err = run(
+        capsys, "run", "--scenario", "stopped-car", "--filter", "paper", "--filter", "oracle",
+        "--seeds", "0", "--duration-s", "1", "--frames-out", "-q", "-o", out,
+    )  # fmt: skip
+    assert code == 0, err
+    # the oracle senses nothing: only the paper filter's episode has frames
+    (episode,) = (out / "frames").iterdir()
+    assert episode.name == "stopped-car_clear_car_1x32_paper_s0"
+    for sub in ("velodyne", "label_2", "calib", "points", "detections"):
+        assert len(list((episode / sub).iterdir())) == 10, sub
+    # the stopped car 60 m ahead is labelled in every frame, and eval scores the detections
+    labels = (episode / "label_2" / "000000.txt").read_text()
+    assert labels.startswith("Car ")
+    code, text, err = run(
+        capsys, "eval", "--det", episode / "detections", "--gt", episode / "label_2", "--json",
+        "--classes", "Car",
+    )  # fmt: skip
+    assert code == 0, err
+    assert json.loads(text)
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [

@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from scenarios.scan import ScanSpec, Simulation
+from scenarios.pipeline import Pipeline
+from scenarios.scan import ScanSpec
 from sim.scan import Source
 
 
 def _frames(weather, frames=2, seed=4, rig="car_1x32"):
-    sim = Simulation(
-        ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=weather)
-    )
-    return sim, list(sim.frames(occlusion=False))
+    scan = ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=weather)
+    sim = Pipeline(scan.episode(), closed_loop=False)
+    return sim, list(sim.sweeps())
 
 
 def _counts(frames):
@@ -71,7 +71,7 @@ def test_bad_weather_specs_fail_before_simulating(spec):
     from adathresh.types import InputError
 
     with pytest.raises(InputError):
-        Simulation(ScanSpec(weather=spec))
+        Pipeline(ScanSpec(weather=spec).episode())
 
 
 def test_every_frame_draws_fresh_weather_and_the_seed_repeats_it():

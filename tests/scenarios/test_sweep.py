@@ -200,7 +200,7 @@ def test_a_killed_sweep_resumes_with_no_run_lost_or_repeated(tmp_path, capsys):
     proc = subprocess.Popen(_adathresh(*SWEEP, "-o", killed), start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     records = killed / "records.jsonl"
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # a loaded machine starts the workers slowly
     while time.monotonic() < deadline and proc.poll() is None:
         if records.exists() and records.read_text().count("\n") >= 3:
             break

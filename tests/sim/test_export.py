@@ -49,13 +49,12 @@ def _actor(actor_id, x, y, yaw=0.0, vehicle_class="car", size=(4.5, 1.8, 1.5), s
 def _export_one_frame(tmp_path, monkeypatch, actors, fov="360"):
     """``scan_dataset`` on one hand-made traffic state; returns labels, points, ids, calib."""
     from adathresh.kitti.io import read_calib, read_labels
-    from scenarios.scan import ScanSpec, Simulation, scan_dataset
+    from scenarios.pipeline import Pipeline
+    from scenarios.scan import ScanSpec, scan_dataset
     from sim.traffic import TrafficState
 
     state = TrafficState(0.0, 0, _actor(0, 100.0, -4.0), tuple(actors), False)
-    monkeypatch.setattr(
-        Simulation, "frames", lambda self, occlusion=True: iter([self.frame(0, state, occlusion)])
-    )
+    monkeypatch.setattr(Pipeline, "sweeps", lambda self: iter([self.sense(0, state)]))
     out = tmp_path / "scan"
     scan_dataset(ScanSpec(scenario="empty-road", frames=1, seed=1), out, fov=fov)
     labels = read_labels(out / "label_2" / "000000.txt")

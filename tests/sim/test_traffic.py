@@ -460,18 +460,19 @@ def test_highway_env_collides_with_the_real_footprint():
 
 @pytest.mark.parametrize("rig_name", ["car_1x32", "van_4x32", "bus_6x32"])
 def test_traffic_and_scene_share_the_ego_footprint(rig_name):
-    from scenarios.scan import ScanSpec, Simulation
+    from scenarios.pipeline import Pipeline
+    from scenarios.scan import ScanSpec
 
-    simulation = Simulation(ScanSpec(scenario="stopped-car", rig=rig_name, frames=1))
+    simulation = Pipeline(ScanSpec(scenario="stopped-car", rig=rig_name, frames=1).episode())
     rig = simulation.rig
-    frame = next(simulation.frames(occlusion=False))
+    frame = next(simulation.sweeps())
     ego = frame.state.ego
     body = (rig.vehicle_length_m, rig.vehicle_width_m, rig.vehicle_height_m)
     assert (ego.length_m, ego.width_m, ego.height_m) == body
     assert ego.vehicle_class == rig_name.split("_")[0]
     ego_hw = simulation.traffic._ego  # what highway-env collides with
     assert (ego_hw.LENGTH, ego_hw.WIDTH) == body[:2]
-    scene_ego = simulation.scene_ego(frame.state)  # what the scene draws
+    scene_ego = simulation.ego_body(frame.state)  # what the scene draws
     assert (scene_ego.length_m, scene_ego.width_m, scene_ego.height_m) == body
     assert (scene_ego.x_m, scene_ego.y_m) == (ego.x_m, ego.y_m)
     limits = EGO_TYPES[ego.vehicle_class].accel_range_mps2
