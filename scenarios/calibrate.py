@@ -121,10 +121,12 @@ def calibrate(
     seed: int = 0,
     progress=None,
     balance: str = "table1",
+    iterations: int = 4000,
 ) -> tuple[DetectorConfig, CalibrationResult, CalibrationSample]:
     """Collect a sample and fit the score parameters; returns the calibrated configuration."""
     sample = collect_sample(rig, seeds, frames, base, progress=progress)
-    result = fit_scores(sample, base.score, target, stream(seed, "calibration"), balance=balance)
+    rng = stream(seed, "calibration")
+    result = fit_scores(sample, base.score, target, rng, balance=balance, iterations=iterations)
     return base.replace(score=result.score), result, sample
 
 

@@ -180,6 +180,7 @@ def fit_scores(
     rng: np.random.Generator,
     tolerance: float = 0.04,
     balance: str = "table1",
+    iterations: int = 4000,
 ) -> CalibrationResult:
     """Score parameters whose paper-procedure curve matches ``target`` and Table 1's rates.
 
@@ -202,6 +203,9 @@ def fit_scores(
         means following the target (for rigs whose clear-weather clutter is so
         plentiful that Table 1's precision pulls every score down: the bus's
         six sensors see the guardrails all around).
+    iterations : int
+        Iterations of each of the three Nelder-Mead searches (each evaluation
+        runs the paper's fit; about 12 ms).
 
     Returns
     -------
@@ -209,6 +213,8 @@ def fit_scores(
     """
     if balance not in ("table1", "tp-means"):
         raise InputError(f"balance: must be 'table1' or 'tp-means', got {balance!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise InputError(f"iterations: must be a positive integer, got {iterations!r}")
     if len(sample) == 0 or not sample.true_positive.any():
         raise InputError("calibrate: the sample has no true-positive candidates")
     noise = rng.standard_normal(len(sample))
@@ -258,7 +264,7 @@ def fit_scores(
         starts.append(x)
     searches = [
         optimize.minimize(
-            loss, x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 4000}
+            loss, x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": iterations}
         )
         for x in starts
     ]

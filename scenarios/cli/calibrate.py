@@ -38,6 +38,13 @@ def add_arguments(p) -> None:
         help="what picks the setting among those meeting the curve: the paper's Table 1 "
         "recall and precision, or true positives' per-bin means on the curve",
     )
+    p.add_argument(
+        "--iterations",
+        type=count,
+        default=4000,
+        help="iterations of each of the fit's three Nelder-Mead searches (the shipped "
+        "calibrations: 4000, some minutes)",
+    )
     p.add_argument("--seed", type=seed, default=0, help="seed of the score noise")
     output_option(p, "file", "DETECTOR.json")
 
@@ -63,6 +70,7 @@ def run(args) -> int:
         args.seed,
         progress(args, "simulating"),
         args.balance,
+        args.iterations,
     )
     provenance = {
         "command": "adathresh " + " ".join(sys.argv[1:]),
@@ -71,6 +79,7 @@ def run(args) -> int:
         "frames_per_seed": args.frames,
         "target": args.target,
         "balance": args.balance,
+        "iterations": args.iterations,
         "candidates": len(sample),
         "true_positives": int(sample.true_positive.sum()),
     }

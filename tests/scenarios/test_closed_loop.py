@@ -219,6 +219,19 @@ def test_single_half_stops_only_where_it_sees_the_car_in_time():
     assert record.collisions == 1 and record.missed_brakes == 1
 
 
+def test_the_bus_stops_behind_a_stopped_car_at_city_speed_under_both_filters():
+    # 120 m ahead at 14 m/s (50 km/h): the bus brakes at up to 4 m/s^2 and stops short.
+    # At 25 m/s it would need the car kept about 95 m ahead (0.3 s delay, 0.5 s brake
+    # build-up, 78 m at 4 m/s^2), where a 32-beam sweep puts one or two rings on it:
+    # neither filter keeps it there, and the bus collides (the issue 9 note).
+    for filter_ in ("paper", "single:0.5"):
+        record = run_episode(_stopped_car("bus_6x32", 120.0, filter_, speed=14.0))
+        assert record.error is None
+        assert record.collisions == 0, record
+        assert record.distance_km * 1000 < 120.0  # it stopped short of the car
+        assert record.peak_decel_mps2 <= 4.0 + 1e-9
+
+
 def test_fog_phantom_brakes_are_attributed_to_fog_and_the_paper_filter_has_fewer():
     def fog(filter_, seed):
         return EpisodeSpec(

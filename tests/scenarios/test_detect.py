@@ -102,7 +102,10 @@ def test_detect_bad_input(highway, tmp_path, capsys):
 
 def test_calibrate_fits_the_paper_curve_and_writes_a_loadable_config(tmp_path, capsys):
     out = tmp_path / "det.json"
-    code, text, _ = run(capsys, "calibrate", "--seeds", "0", "--frames", "40", "-q", "-o", out)
+    code, text, _ = run(
+        capsys, "calibrate", "--seeds", "0", "--frames", "40", "--iterations", "40", "-q",
+        "-o", out,
+    )  # fmt: skip
     assert code == 0, text
     config = DetectorConfig.load(out)
     side = json.loads((tmp_path / "det.calibration.json").read_text())
