@@ -264,7 +264,10 @@ def fit_scores(
         starts.append(x)
     searches = [
         optimize.minimize(
-            loss, x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": iterations}
+            loss,
+            x,
+            method="Nelder-Mead",
+            options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": iterations},
         )
         for x in starts
     ]
