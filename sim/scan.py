@@ -245,7 +245,8 @@ def _source_array(value, name, shape):
     return arr
 
 
-# Ray directions per sensor (see RangeImage.directions), keyed by the azimuth array's id.
+# Ray directions per sensor (see RangeImage.directions), keyed by the azimuth array's id
+# and the frame they are in.
 _DIRECTIONS: dict = {}
 
 
@@ -370,16 +371,12 @@ class RangeImage:
         azimuth array, by which the result is cached (checked against a weak
         reference to it and the elevations).
         """
-        cached = _DIRECTIONS.get(id(self.azimuth_deg))
-        if (
-            cached is not None
-            and cached[0]() is self.azimuth_deg
-            and np.array_equal(cached[1], self.elevation_deg)
-        ):
-            return cached[2]
+        return self._cached("sensor", self._sensor_directions)
+
+    def _sensor_directions(self) -> np.ndarray:
         el = np.radians(self.elevation_deg)[:, None]
         az = np.radians(self.azimuth_deg)
-        out = np.stack(
+        return np.stack(
             [
                 np.cos(el) * np.cos(az),
                 np.cos(el) * np.sin(az),
@@ -387,10 +384,29 @@ class RangeImage:
             ],
             axis=-1,
         )
+
+    def _vehicle_directions(self) -> np.ndarray:
+        """The ray directions rotated into the vehicle frame, shape (B * A, 3), read-only."""
+        rotation = self.sensor_to_vehicle[:3, :3]
+        return self._cached(
+            rotation.tobytes(), lambda: self.directions().reshape(-1, 3) @ rotation.T
+        )
+
+    def _cached(self, key, compute) -> np.ndarray:
+        """``compute()`` once per sensor (azimuth array, elevations) and ``key``, read-only."""
+        slot = (id(self.azimuth_deg), key)
+        cached = _DIRECTIONS.get(slot)
+        if (
+            cached is not None
+            and cached[0]() is self.azimuth_deg
+            and np.array_equal(cached[1], self.elevation_deg)
+        ):
+            return cached[2]
+        out = compute()
         out.setflags(write=False)
-        if len(_DIRECTIONS) >= 16:
+        if len(_DIRECTIONS) >= 32:
             del _DIRECTIONS[next(iter(_DIRECTIONS))]
-        _DIRECTIONS[id(self.azimuth_deg)] = (weakref.ref(self.azimuth_deg), self.elevation_deg, out)
+        _DIRECTIONS[slot] = (weakref.ref(self.azimuth_deg), self.elevation_deg, out)
         return out
 
     @property
@@ -417,10 +433,9 @@ class RangeImage:
         """The returns as a point cloud in the vehicle frame."""
         ray = np.flatnonzero(self.hit.ravel())
         r = self.range_m.ravel()[ray].astype(np.float64)
-        xyz = self.directions().reshape(-1, 3)[ray] * r[:, None]
-        xyz = xyz @ self.sensor_to_vehicle[:3, :3].T + self.sensor_to_vehicle[:3, 3]
+        xyz = np.take(self._vehicle_directions(), ray, axis=0) * r[:, None]
         return PointCloud(
-            xyz_m=xyz.astype(np.float32),
+            xyz_m=(xyz + self.sensor_to_vehicle[:3, 3]).astype(np.float32),
             intensity=self.intensity.ravel()[ray],
             ring=(ray // self.shape[1]).astype(np.uint8),
             sensor_id=np.full(len(xyz), self.sensor_id, dtype=np.uint8),
