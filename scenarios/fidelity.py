@@ -417,9 +417,13 @@ BELOW_ROAD_M = 0.3
 
 
 def blocked_by_body(
-    rig, sensor_to_vehicle: np.ndarray, directions: np.ndarray, max_range_m: float = np.inf
+    rig,
+    sensor_to_vehicle: np.ndarray,
+    directions: np.ndarray,
+    max_range_m: float = np.inf,
+    shape: str = "box",
 ) -> np.ndarray:
-    """Rays that meet the carrying vehicle's box within ``max_range_m`` (slab test).
+    """Rays that meet the carrying vehicle's body within ``max_range_m`` (slab tests).
 
     Parameters
     ----------
@@ -428,21 +432,31 @@ def blocked_by_body(
         The sensor's mount.
     directions : ndarray, shape (..., 3)
         Unit ray directions in the sensor frame.
+    max_range_m : float
+    shape : str
+        The body's shape (:data:`sim.scene.BODY_SHAPES`): its boxes are
+        tested one by one (a car's hood is lower than its cabin).
 
     Returns
     -------
     ndarray of bool, shape (...)
     """
-    centre = np.array([-rig.reference_x_m, 0.0, rig.vehicle_height_m / 2])
-    half = np.array([rig.vehicle_length_m, rig.vehicle_width_m, rig.vehicle_height_m]) / 2
+    from sim.scene import BODY_SHAPES, body_parts
+
+    size = (rig.vehicle_length_m, rig.vehicle_width_m, rig.vehicle_height_m)
+    parts = body_parts((-rig.reference_x_m, 0.0), size, 0.0, BODY_SHAPES[shape])
     d = directions @ sensor_to_vehicle[:3, :3].T
     origin = sensor_to_vehicle[:3, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (centre - half - origin) / d
-        t2 = (centre + half - origin) / d
-    t_in = np.nanmax(np.minimum(t1, t2), axis=-1)
-    t_out = np.nanmin(np.maximum(t1, t2), axis=-1)
-    return (t_out >= np.maximum(t_in, 0.0)) & (t_in <= max_range_m)
+    blocked = np.zeros(d.shape[:-1], bool)
+    for centre, half, _ in parts:  # level parts, yaw 0 in the vehicle frame
+        centre, half = np.asarray(centre), np.asarray(half)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (centre - half - origin) / d
+            t2 = (centre + half - origin) / d
+        t_in = np.nanmax(np.minimum(t1, t2), axis=-1)
+        t_out = np.nanmin(np.maximum(t1, t2), axis=-1)
+        blocked |= (t_out >= np.maximum(t_in, 0.0)) & (t_in <= max_range_m)
+    return blocked
 
 
 def weather_tables(rig: str = "car_1x32", frames: int = 3, seed: int = 0) -> dict:
@@ -472,7 +486,8 @@ def weather_tables(rig: str = "car_1x32", frames: int = 3, seed: int = 0) -> dic
                 counts["beyond_range"] += int(far.sum())
                 z = cloud.xyz_m[:, 2].astype(float) + frame.vehicle_to_world[2, 3]
                 counts["below_road"] += int(np.count_nonzero(z < -BELOW_ROAD_M))
-                blocked = blocked_by_body(simulation.rig, mount, image.directions())
+                shape = simulation.ego_body(frame.state).shape
+                blocked = blocked_by_body(simulation.rig, mount, image.directions(), shape=shape)
                 counts["on_blocked_rays"] += int(np.count_nonzero(hit & blocked))
                 for code in np.unique(image.source[hit]):
                     name = SOURCE_NAMES[int(code)]

@@ -26,9 +26,9 @@ import pytest
 from scenarios.fidelity import blocked_by_body
 from sim.lidar import RIGS, level_pose, rig_preset
 from sim.scan import Source
-from sim.scene import SceneConfig, VehicleBox, assemble, build_static
+from sim.scene import SHAPE_OF_CLASS, SceneConfig, VehicleBox, assemble, build_static
 from sim.sweep import render_rig
-from sim.traffic import RoadGeometry
+from sim.traffic import RoadGeometry, ego_vehicle
 from weather import (
     MODELS,
     PRESETS,
@@ -55,6 +55,11 @@ _TRAFFIC = (
 )
 
 
+def ego_shape(rig) -> str:
+    """The body shape the pipeline gives the rig's vehicle (the traffic ego's class)."""
+    return SHAPE_OF_CLASS[ego_vehicle(rig).body.name]
+
+
 def _world(rig_name: str, spec_text: str, x_m: float):
     rig = rig_preset(rig_name)
     road = RoadGeometry.straight(3, 3.75, length_m=1000.0)
@@ -66,8 +71,9 @@ def _world(rig_name: str, spec_text: str, x_m: float):
     ]
     body_x = x_m  # the ego's body centre; its rear axle is reference_x_m from it
     ego = VehicleBox(
-        0, body_x, lane, 0.0, rig.vehicle_length_m, rig.vehicle_width_m, rig.vehicle_height_m, 0.0
-    )
+        0, body_x, lane, 0.0, rig.vehicle_length_m, rig.vehicle_width_m, rig.vehicle_height_m, 0.0,
+        ego_shape(rig),
+    )  # fmt: skip
     scene = assemble(static, cars, ego, window=(x_m - 250.0, x_m + 250.0))
     vehicle_to_world = level_pose(body_x + rig.reference_x_m, lane, 0.0, 0.0)
     spec = parse_spec(spec_text)
@@ -106,7 +112,7 @@ def _check(rig_name: str, spec_text: str, seed: int, x_m: float = EGO_X) -> dict
         assert r.min(initial=np.inf) >= cal.min_range_m and r.max(initial=0) <= cal.max_range_m
         assert np.all(out.margin[hit] >= 1.0)  # realised power at or above the threshold
         # none on a ray the body blocks, in any weather
-        blocked = blocked_by_body(rig, mount, image.directions(), cal.max_range_m)
+        blocked = blocked_by_body(rig, mount, image.directions(), cal.max_range_m, ego_shape(rig))
         assert blocked.any() or rig_name != "car_1x32"  # the car's roof is seen
         assert not hit[blocked].any(), f"{int(hit[blocked].sum())} returns on rays the body blocks"
         # clutter in front of the first hard surface (the sensor faults' jitter aside)
