@@ -33,7 +33,7 @@ ground at 20-70 m matches the real frames' (:mod:`scenarios.fidelity`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -389,21 +389,28 @@ def assemble(
     )
 
 
-def isolate(scene: Scene, object_id: int) -> Scene:
-    """The scene with only the primitives of one object (no ground), tags unchanged."""
-    p = scene.primitives
-    keep_box = scene.tag_object_id[p.box_tag] == object_id
-    keep_cyl = scene.tag_object_id[p.cyl_tag] == object_id
-    prims = Primitives(
+def isolate(prims: Primitives, tag_object_id: np.ndarray, object_id: int) -> Primitives:
+    """Only the primitives of one object (no ground), tags unchanged, in the frame of ``prims``.
+
+    Parameters
+    ----------
+    prims : Primitives
+        A scene's primitives (in any frame, e.g. a sensor's).
+    tag_object_id : ndarray of int32, shape (tags,)
+        The scene's object id of each tag (:attr:`Scene.tag_object_id`).
+    object_id : int
+    """
+    keep_box = tag_object_id[prims.box_tag] == object_id
+    keep_cyl = tag_object_id[prims.cyl_tag] == object_id
+    return Primitives(
         None,
-        p.ground_tag,
-        p.box_center[keep_box],
-        p.box_half[keep_box],
-        p.box_yaw[keep_box],
-        p.box_tag[keep_box],
-        p.cyl_center[keep_cyl],
-        p.cyl_z[keep_cyl],
-        p.cyl_radius[keep_cyl],
-        p.cyl_tag[keep_cyl],
+        prims.ground_tag,
+        prims.box_center[keep_box],
+        prims.box_half[keep_box],
+        prims.box_yaw[keep_box],
+        prims.box_tag[keep_box],
+        prims.cyl_center[keep_cyl],
+        prims.cyl_z[keep_cyl],
+        prims.cyl_radius[keep_cyl],
+        prims.cyl_tag[keep_cyl],
     )
-    return replace(scene, primitives=prims)

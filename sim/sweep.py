@@ -179,10 +179,22 @@ def merged_cloud(images: list[RangeImage]) -> PointCloud:
     return PointCloud.merge([image.to_points() for image in images])
 
 
-def _rays_on(scene: Scene, sensor, sensor_to_world, backend) -> np.ndarray:
-    """Object id of the first hit of each ray that can return (see :class:`Hits`)."""
-    hits = sweep_hits(scene, sensor, sensor_to_world, backend)
-    return scene.tag_object_id[hits.tag]
+def _first_hit_objects(scene: Scene, prims, sensor: SensorModel, backend: str) -> np.ndarray:
+    """Object id of each ray's first hit that can return (see :class:`Hits`), -1 for the rest.
+
+    ``prims`` are the scene's primitives (or some of them) in the sensor's
+    frame; no shading, only the hits and the range limits.
+    """
+    range_m, tag = cast_sweep(prims, sensor, backend=backend)
+    hit = (tag != NO_HIT) & (range_m >= sensor.min_range_m) & (range_m <= sensor.max_range_m)
+    hit[hit] = scene.tag_source[tag[hit]] != Source.NONE
+    return np.where(hit, scene.tag_object_id[tag], -1)
+
+
+def _rays_within_range(prims, sensor: SensorModel, backend: str) -> int:
+    """Rays that hit ``prims`` (one object's, in the sensor's frame) within the range limits."""
+    range_m, _ = cast_sweep(prims, sensor, backend=backend)
+    return int(np.count_nonzero((range_m >= sensor.min_range_m) & (range_m <= sensor.max_range_m)))
 
 
 def visible_fraction(
@@ -195,7 +207,8 @@ def visible_fraction(
     """Per object, the rays that reach it over the rays that would with nothing in the way.
 
     Geometry only (detection plays no part): a ray reaches an object when the
-    object is its first hit within the sensor's range limits.
+    object is its first hit within the sensor's range limits. An object no
+    ray reaches gets 0 without the second cast.
 
     Parameters
     ----------
@@ -207,19 +220,26 @@ def visible_fraction(
     Returns
     -------
     ndarray, shape (n,)
-        In [0, 1]; 0 for objects that no ray reaches even unoccluded.
+        In [0, 1]; 0 for objects that no ray reaches.
     """
-    poses = [vehicle_to_world @ p for p in rig.poses]
+    in_sensor_frame = [
+        scene.primitives.transformed(np.linalg.inv(vehicle_to_world @ pose)) for pose in rig.poses
+    ]
     first = np.concatenate(
-        [_rays_on(scene, s, p, backend) for s, p in zip(rig.sensors, poses, strict=True)]
+        [
+            _first_hit_objects(scene, prims, sensor, backend)
+            for sensor, prims in zip(rig.sensors, in_sensor_frame, strict=True)
+        ]
     )
-    reached = dict(zip(*np.unique(first, return_counts=True), strict=True))
+    ids, counts = np.unique(first[first >= 0], return_counts=True)
+    reached = dict(zip(ids.tolist(), counts.tolist(), strict=True))
     out = np.zeros(len(object_ids))
     for i, oid in enumerate(object_ids):
-        alone = isolate(scene, oid)
+        if not reached.get(int(oid)):
+            continue
         free = sum(
-            int(np.count_nonzero(_rays_on(alone, s, p, backend) == oid))
-            for s, p in zip(rig.sensors, poses, strict=True)
+            _rays_within_range(isolate(prims, scene.tag_object_id, oid), sensor, backend)
+            for sensor, prims in zip(rig.sensors, in_sensor_frame, strict=True)
         )
-        out[i] = min(1.0, reached.get(oid, 0) / free) if free else 0.0
+        out[i] = min(1.0, reached[int(oid)] / free)
     return out
