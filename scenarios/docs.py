@@ -1,7 +1,7 @@
 """``make docs``: the figures and the README tables that come from the code.
 
     python -m scenarios.docs            # or: make docs
-    python -m scenarios.docs --timings  # or: make docs-timings (reruns the benchmarks, ~1 min)
+    python -m scenarios.docs --timings  # or: make docs-timings (reruns the benchmarks, ~6 min)
 
 writes ``docs/figures/*.png`` with the numbers each is drawn from beside it
 (``*.json``, see :mod:`scenarios.weather_figures`), records the replay of the
@@ -43,7 +43,7 @@ DETECTOR = ROOT / "docs" / "detector.json"
 FIDELITY = ROOT / "docs" / "fidelity.json"
 """The record of ``python -m scenarios.fidelity`` on the real KITTI frames (README "Fidelity")."""
 KITTI_REAL = ROOT.parent / "shared" / "data" / "kitti_real"
-TIMING_MODULES = ("bench_raycast", "bench_sim", "bench_adathresh")
+TIMING_MODULES = ("bench_raycast", "bench_sim", "bench_adathresh", "bench_export", "bench_loop")
 """Benchmark modules whose timings the README quotes (``--timings`` reruns them)."""
 
 _BLOCK = re.compile(
@@ -107,7 +107,7 @@ def timings_table() -> str:
     rows = [
         f"| {r['name']} | {_duration(r['value'])} | {r['ratio']:.3g} x {r['reference']} |"
         for r in record["results"]
-        if r.get("unit", "s") == "s"
+        if r.get("unit", "s") == "s" and "budget_s" not in r
     ]
     commit = (version["git"] or "?")[:12] + (" with local changes" if version["dirty"] else "")
     sort_ms = m["numpy_sort_1e6_s"] * 1e3
@@ -120,10 +120,41 @@ def timings_table() -> str:
                 "| benchmark | time | ratio to the reference measured in the same run |",
                 "|---|---|---|",
                 *rows,
+                *_loop_rows(record["results"]),
             ]
         )
         + "\n"
     )
+
+
+def _loop_rows(results: list[dict]) -> list[str]:
+    """The closed-loop frames of ``benchmarks/bench_loop.py`` against their budgets, and km/h."""
+    frames = [r for r in results if "budget_s" in r]
+    if not frames:
+        return []
+    rows = [
+        "",
+        "Closed-loop frames (busy highway, paper filter, every stage; median [10-90 %] per frame):",
+        "",
+        "| rig, weather | frame | budget | real time x | largest stages (ms) |",
+        "|---|---|---|---|---|",
+    ]
+    for r in frames:
+        stages = sorted(r["stage_median_ms"].items(), key=lambda kv: -kv[1])[:4]
+        rows.append(
+            f"| {r['name'].removeprefix('loop_frame_')} | {_duration(r['value'])} "
+            f"[{_duration(r['p10_s'])}-{_duration(r['p90_s'])}] | {_duration(r['budget_s'])} | "
+            f"{r['real_time_factor']:.3g} | {', '.join(f'{k} {v:.2g}' for k, v in stages)} |"
+        )
+    for r in results:
+        if "km_per_hour" in r:
+            rates = r["km_per_hour"]
+            rows += [
+                "",
+                f"Throughput (clear car episodes): {rates['1']:.0f} km/h with 1 worker, "
+                f"{rates['2']:.0f} km/h with 2 ({r['speedup']:.2f}x).",
+            ]
+    return rows
 
 
 def fidelity_tables() -> str:
