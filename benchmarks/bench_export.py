@@ -60,15 +60,7 @@ def reference_visible_fraction(
 
 def reference_write_points(path: Path, cloud: PointCloud) -> None:
     """:func:`sim.export.write_points` as it was: compressed."""
-    np.savez_compressed(
-        path,
-        xyz_m=cloud.xyz_m,
-        intensity=cloud.intensity,
-        ring=cloud.ring,
-        sensor_id=cloud.sensor_id,
-        source=cloud.source,
-        object_id=cloud.object_id,
-    )
+    np.savez_compressed(path, **cloud.columns())
 
 
 def _median_export_s(sweeps: list[Sweep], rig: Rig, root: Path) -> float:

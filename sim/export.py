@@ -116,15 +116,7 @@ def write_points(path: Path, cloud: PointCloud) -> None:
     Uncompressed: zlib took 40 of a car frame's 74 ms of export to halve the
     file (340 instead of 687 kB for 30,000 points).
     """
-    np.savez(
-        path,
-        xyz_m=cloud.xyz_m,
-        intensity=cloud.intensity,
-        ring=cloud.ring,
-        sensor_id=cloud.sensor_id,
-        source=cloud.source,
-        object_id=cloud.object_id,
-    )
+    np.savez(path, **cloud.columns())
 
 
 def write_frame(

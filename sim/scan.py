@@ -485,6 +485,10 @@ class PointCloud:
     def __len__(self) -> int:
         return len(self.xyz_m)
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """The arrays by field name (the keys of a dataset's ``points/*.npz``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
     @classmethod
     def merge(cls, clouds: list[PointCloud]) -> PointCloud:
         """One cloud with the points of all (same frame assumed)."""
