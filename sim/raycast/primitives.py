@@ -8,7 +8,7 @@ to the object, its source class and its reflectivity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -110,25 +110,37 @@ class Primitives:
         return len(self.cyl_center)
 
     def transformed(self, world_to_frame: np.ndarray) -> Primitives:
-        """The same geometry in another frame, given a level (yaw-only) rigid 4x4 transform."""
+        """The same geometry in another frame, given a level (yaw-only) rigid 4x4 transform.
+
+        Runs once per sensor and frame, so the result is not validated again:
+        a finite rigid motion of validated geometry is valid (half extents,
+        heights and radii do not change).
+        """
         t = np.asarray(world_to_frame, dtype=np.float64)
-        if not np.allclose(t[2, :3], [0, 0, 1]) or not np.allclose(t[:2, 2], 0):
+        if (
+            t.shape != (4, 4)
+            or not np.isfinite(t).all()
+            or max(abs(t[2, 0]), abs(t[2, 1]), abs(t[0, 2]), abs(t[1, 2])) > 1e-8
+            or abs(t[2, 2] - 1.0) > 1e-5
+        ):
             raise InputError("world_to_frame: must be a rotation about z plus a translation")
         yaw = np.arctan2(t[1, 0], t[0, 0])
         rot, shift = t[:3, :3], t[:3, 3]
         cyl3 = np.column_stack([self.cyl_center, np.zeros(self.n_cylinders)])
-        return Primitives(
-            None if self.ground_z is None else self.ground_z + shift[2],
-            self.ground_tag,
-            self.box_center @ rot.T + shift,
-            self.box_half,
-            self.box_yaw + yaw,
-            self.box_tag,
-            (cyl3 @ rot.T + shift)[:, :2],
-            self.cyl_z + shift[2],
-            self.cyl_radius,
-            self.cyl_tag,
-        )
+        moved = {
+            "ground_z": None if self.ground_z is None else self.ground_z + float(shift[2]),
+            "box_center": self.box_center @ rot.T + shift,
+            "box_yaw": self.box_yaw + yaw,
+            "cyl_center": (cyl3 @ rot.T + shift)[:, :2],
+            "cyl_z": self.cyl_z + shift[2],
+        }
+        out = object.__new__(Primitives)
+        for f in fields(self):
+            value = moved.get(f.name, getattr(self, f.name))
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(out, f.name, value)
+        return out
 
 
 @dataclass(frozen=True)
