@@ -416,6 +416,36 @@ def test_rig_sweeps_in_sensor_frames_match_world_frame_rays():
         np.testing.assert_allclose(range_m.ravel()[hit], t[hit], rtol=0, atol=1e-9)
 
 
+def test_transformed_geometry_is_the_moved_scene_frozen_and_only_level_motions_pass():
+    world = random_scene(np.random.default_rng(6), n_boxes=5, n_cylinders=3)
+    c, s = np.cos(0.3), np.sin(0.3)
+    t = np.array([[c, -s, 0, 4.0], [s, c, 0, -2.0], [0, 0, 1, 1.5], [0, 0, 0, 1.0]])
+    moved = world.transformed(t)
+    rebuilt = Primitives(  # the same geometry through the validating constructor
+        world.ground_z + 1.5,
+        world.ground_tag,
+        world.box_center @ t[:3, :3].T + t[:3, 3],
+        world.box_half,
+        world.box_yaw + 0.3,
+        world.box_tag,
+        world.cyl_center @ t[:2, :2].T + t[:2, 3],
+        world.cyl_z + 1.5,
+        world.cyl_radius,
+        world.cyl_tag,
+    )
+    for name in ("box_center", "box_half", "box_yaw", "cyl_center", "cyl_z", "cyl_radius"):
+        np.testing.assert_allclose(getattr(moved, name), getattr(rebuilt, name), atol=1e-12)
+        assert not getattr(moved, name).flags.writeable, name
+    assert moved.ground_z == pytest.approx(rebuilt.ground_z)
+    tilted = np.eye(4)
+    tilted[:3, :3] = [[1, 0, 0], [0, np.cos(0.1), -np.sin(0.1)], [0, np.sin(0.1), np.cos(0.1)]]
+    broken = t.copy()
+    broken[0, 3] = np.nan
+    for bad in (tilted, broken, np.eye(3)):
+        with pytest.raises(InputError, match="world_to_frame"):
+            world.transformed(bad)
+
+
 # -- surface normals -----------------------------------------------------------------------
 
 
