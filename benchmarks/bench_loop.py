@@ -10,9 +10,13 @@ median and the 10 / 90 % quantiles are reported, with each stage's median
 share. Reference: one 10 Hz frame of real time (0.1 s), so ``ratio`` is
 the frame's share of real time and 1 / ratio the real-time factor.
 
-Throughput: the same clear car episodes run with 1 and 2 worker processes
-(:func:`scenarios.closed_loop.run_episodes`), in km of 25 m/s highway
-driving per wall-clock hour, start-up included.
+Throughput: the same four clear car episodes of 60 s run with 1 and 2 worker
+processes (:func:`scenarios.closed_loop.run_episodes`), in km of highway
+driving per wall-clock hour, start-up included. Each spawned worker pays
+its imports and numba cache loads once (about 1-2 s): with 20 s episodes
+that was a third of the run (2 workers gave 1.36x the throughput of one on
+2026-12-22, and 1.75x with 60 s episodes in the same session), where a
+matrix's workers run hundreds of episodes each.
 """
 
 from __future__ import annotations
@@ -83,7 +87,7 @@ def bench_frames() -> list[dict]:
     return out
 
 
-def bench_throughput(episodes: int = 4, duration_s: float = 20.0) -> list[dict]:
+def bench_throughput(episodes: int = 4, duration_s: float = 60.0) -> list[dict]:
     specs = [
         EpisodeSpec(filter="paper", seed=s, duration_s=duration_s, traffic=BUSY_HIGHWAY)
         for s in range(episodes)
