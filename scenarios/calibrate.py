@@ -98,7 +98,7 @@ def collect_sample(
 
 def _labelled(frame) -> Boxes3D:
     """The frame's vehicles that the export labels (at least one return: not DontCare)."""
-    returns = np.unique(frame.cloud.object_id[frame.cloud.source == Source.VEHICLE])
+    returns = np.unique(frame.cloud.object_id[frame.cloud.source == int(Source.VEHICLE)])
     return frame.objects.subset(np.isin(frame.object_ids, returns))
 
 

@@ -114,7 +114,7 @@ class FrameMatch(NamedTuple):
 def match_frame(pipeline: Pipeline, frame: Frame) -> FrameMatch:
     """Which detectable vehicles of ``frame`` its kept detections found (module docstring)."""
     ids, counts = np.unique(
-        frame.cloud.object_id[frame.cloud.source == Source.VEHICLE], return_counts=True
+        frame.cloud.object_id[frame.cloud.source == int(Source.VEHICLE)], return_counts=True
     )
     returns = dict(zip(ids.tolist(), counts.tolist(), strict=True))
     detectable = {

@@ -583,7 +583,7 @@ def detection_objects(detections: Detections, cloud: PointCloud) -> np.ndarray:
     """Per detection, the object id most of its vehicle points belong to (-1: none)."""
     m = len(detections)
     out = np.full(m, -1, np.int64)
-    member = (detections.point_detection >= 0) & (cloud.source == Source.VEHICLE)
+    member = (detections.point_detection >= 0) & (cloud.source == int(Source.VEHICLE))
     if not member.any():
         return out
     det, obj = detections.point_detection[member], cloud.object_id[member]

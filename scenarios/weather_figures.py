@@ -97,7 +97,7 @@ def _histograms(image: RangeImage) -> dict[str, list[int]]:
 
 def before_after_numbers(before: RangeImage, after: RangeImage, spec_text: str) -> dict:
     """What a before/after figure shows: returns per source and their range histograms."""
-    hit = before.source != Source.NONE
+    hit = before.source != int(Source.NONE)
     return {
         "spec": spec_text,
         "seed": SEED,

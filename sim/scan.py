@@ -24,7 +24,12 @@ from adathresh.types import InputError, frozen_array
 
 
 class Source(IntEnum):
-    """What produced a return (uint8 codes, stable: they are written to files)."""
+    """What produced a return (uint8 codes, stable: they are written to files).
+
+    Compare arrays with ``int(Source.X)``, not the member: numpy takes an
+    IntEnum operand for a strong int64 and upcasts the uint8 array, ten times
+    slower on a sweep (92 against 9 us for 69,000 rays).
+    """
 
     NONE = 0
     GROUND = 1
@@ -306,7 +311,7 @@ class RangeImage:
 
     def __post_init__(self):
         rng = frozen_array(self.range_m, "range_m", np.float32, (None, None), finite=False)
-        if np.isnan(rng).any() or (rng <= 0).any():
+        if not (rng > 0).all():  # NaN fails the comparison too
             raise InputError("range_m: must be > 0 or inf (no NaN)")
         shape = rng.shape
         intensity = frozen_array(self.intensity, "intensity", np.float32, shape)
@@ -335,7 +340,7 @@ class RangeImage:
         object.__setattr__(self, "sensor_id", int(self.sensor_id))
         if not isinstance(self.calibration, SensorCalibration):
             raise InputError("calibration: expected a sim.scan.SensorCalibration")
-        has_return = self.source != Source.NONE
+        has_return = self.source != int(Source.NONE)
         if not np.array_equal(has_return, np.isfinite(rng)):
             raise InputError("range_m: finite exactly where source is not NONE")
         margin = self.margin
@@ -344,14 +349,14 @@ class RangeImage:
                 implied = self.calibration.margin(intensity / (rng * rng))
             margin = np.where(has_return, np.maximum(implied, 1.0), 0.0)
         margin = frozen_array(margin, "margin", np.float32, shape)
-        if (margin[has_return] < 1.0).any():
+        if ((margin < 1.0) & has_return).any():
             raise InputError("margin: every return needs a detection margin >= 1")
         object.__setattr__(self, "margin", margin)
         hard = self.hard_range_m
         if hard is None:
             hard = np.where(np.isin(self.source, HARD_SOURCES), rng, np.inf)
         hard = frozen_array(hard, "hard_range_m", np.float32, shape, finite=False)
-        if np.isnan(hard).any() or (hard < 0).any():
+        if not (hard >= 0).all():  # NaN fails the comparison too
             raise InputError("hard_range_m: must be >= 0 or inf (no NaN)")
         object.__setattr__(self, "hard_range_m", hard)
 

@@ -64,7 +64,7 @@ def shade_numpy(
     idx = np.flatnonzero(np.isfinite(range_m))
     r, t = range_m.ravel()[idx], tag.ravel()[idx]
     # The carrying vehicle's body (source NONE) occludes without returning.
-    valid = (scene.tag_source[t] != Source.NONE) & (r >= min_range_m) & (r <= max_range_m)
+    valid = (scene.tag_source[t] != int(Source.NONE)) & (r >= min_range_m) & (r <= max_range_m)
     idx, r, t = idx[valid], r[valid], t[valid]
     d = directions.reshape(-1, 3)[idx]
     points = d * r[:, None]

@@ -60,7 +60,7 @@ def sweep_hits(
     """Raycast and shade one sweep (no randomness)."""
     prims = scene.primitives.transformed(np.linalg.inv(sensor_to_world))
     range_m, tag = cast_sweep(prims, sensor, backend=backend)
-    own_body = (tag != NO_HIT) & (scene.tag_source[tag] == Source.NONE)
+    own_body = (tag != NO_HIT) & (scene.tag_source[tag] == int(Source.NONE))
     shader = shade_numpy if backend == "numpy" else shade
     ray, r, signal, t = shader(
         scene,
@@ -187,7 +187,7 @@ def _first_hit_objects(scene: Scene, prims, sensor: SensorModel, backend: str) -
     """
     range_m, tag = cast_sweep(prims, sensor, backend=backend)
     hit = (tag != NO_HIT) & (range_m >= sensor.min_range_m) & (range_m <= sensor.max_range_m)
-    hit[hit] = scene.tag_source[tag[hit]] != Source.NONE
+    hit[hit] = scene.tag_source[tag[hit]] != int(Source.NONE)
     return np.where(hit, scene.tag_object_id[tag], -1)
 
 

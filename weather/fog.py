@@ -294,7 +294,7 @@ def transform(
     sigma = pulse_sigma(params)
     plateau = np.float32(median_fog_margin(params, cal))
 
-    is_hit = flat.source != Source.NONE
+    is_hit = flat.source != int(Source.NONE)
     two_way = np.exp(np.float32(-2.0 * params.extinction_per_m) * flat.range_m)  # 0 for sky
     q_hard = flat.margin * two_way
     contest = np.maximum(q_hard, np.float32(1.0))

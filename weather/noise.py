@@ -104,7 +104,7 @@ def transform(
     if params.range_sigma_m > 0:
         # Jitter times 0 or 1 rather than a gather and scatter of the returns:
         # the same sums, a fraction of the cost.
-        hit = o.source != Source.NONE
+        hit = o.source != int(Source.NONE)
         o.range_m[...] += jitter * hit
         outside = (o.range_m < cal.min_range_m) | (o.range_m > cal.max_range_m)
         o.drop(np.flatnonzero(hit & outside))

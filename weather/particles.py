@@ -338,7 +338,7 @@ def _decide(rays: _Rays, table: ScatterTable, sky: np.float32, noise) -> _Decisi
     -------
     _Decision
     """
-    u, is_hit = rays.u, rays.source != Source.NONE
+    u, is_hit = rays.u, rays.source != int(Source.NONE)
     # Lambda grows with the range, so its value for an endless ray bounds
     # it: only rays under that bound need the two-dimensional lookup.
     maybe = np.flatnonzero(u < table._bound(rays.row))

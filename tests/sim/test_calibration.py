@@ -102,8 +102,14 @@ def test_range_images_check_margins_and_hard_ranges():
         RangeImage(*args, margin=np.full(shape, 0.5))
     with pytest.raises(InputError, match="finite exactly where"):
         RangeImage(np.full(shape, 5.0), *args[1:])
-    with pytest.raises(InputError, match="hard_range_m"):
-        RangeImage(*args, hard_range_m=np.full(shape, -1.0))
+    for bad in (-1.0, np.nan):
+        with pytest.raises(InputError, match="hard_range_m"):
+            RangeImage(*args, hard_range_m=np.full(shape, bad))
+    for bad in (0.0, -3.0, np.nan):
+        r_bad = r.copy()
+        r_bad[0, 0] = bad
+        with pytest.raises(InputError, match="range_m: must be > 0 or inf"):
+            RangeImage(r_bad, *args[1:])
 
 
 def test_bad_calibration():
