@@ -45,12 +45,17 @@ def frozen_array(value, name: str, dtype, shape: tuple, finite: bool = True) -> 
             arr = np.array(value, dtype=dtype, copy=True)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: cannot convert to {np.dtype(dtype).name}: {exc}") from None
-    if arr.ndim != len(shape) or any(
-        want is not None and got != want for got, want in zip(arr.shape, shape, strict=True)
-    ):
+    # Plain loops and ndarray methods: this runs about a hundred times per simulated frame.
+    fits = arr.ndim == len(shape)
+    if fits:
+        for got, want in zip(arr.shape, shape, strict=True):
+            if want is not None and got != want:
+                fits = False
+                break
+    if not fits:
         want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{name}: expected shape {want}, got {arr.shape}")
-    if finite and arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+    if finite and arr.dtype.kind == "f" and not np.isfinite(arr).all():
         raise InputError(f"{name}: contains NaN or infinity")
     if arr.flags.writeable:
         arr.setflags(write=False)
