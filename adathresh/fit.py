@@ -230,24 +230,15 @@ def fit_paper(
         raise InputError(f"delta_m: must be a finite distance > 0, got {delta_m}")
     u_delta = delta / scale
 
-    def extremes(c) -> tuple[float, float]:
-        """Where the curve is lowest and highest on [0, delta] (unit distances)."""
-        a, b = float(c[0]), float(c[1])
-        points = [0.0, u_delta]
-        if a != 0.0 and 0.0 < -b / (2 * a) < u_delta:
-            points.append(-b / (2 * a))
-        values = [(a * u + b) * u for u in points]
-        return points[values.index(min(values))], points[values.index(max(values))]
-
     def unit_margins(c):
         """How far the curve stays inside [0, 1] on [0, delta] (both >= 0 when it does)."""
-        u_lo, u_hi = extremes(c)
-        return np.array([np.polyval(c, u_lo), 1.0 - np.polyval(c, u_hi)])
+        (lo, _), (hi, _) = quadratic_extremes(c[0], c[1], c[2], u_delta)
+        return np.array([lo, 1.0 - hi])
 
     def unit_margins_jac(c):
         # the extremes' locations move with c, but the value's derivative there is
         # the curve's own (the envelope theorem): [u^2, u, 1]
-        u_lo, u_hi = extremes(c)
+        (_, u_lo), (_, u_hi) = quadratic_extremes(c[0], c[1], c[2], u_delta)
         return np.array([[u_lo**2, u_lo, 1.0], [-(u_hi**2), -u_hi, -1.0]])
 
     plain = np.linalg.lstsq(design * sw[:, None], target * sw, rcond=None)[0]
