@@ -104,10 +104,15 @@ class ScanSpec:
         )
 
 
+def _to_export_xyz(xyz: np.ndarray, rig: Rig) -> np.ndarray:
+    """Points (n, 3) from the vehicle frame into the rig's export (velodyne) frame, float64."""
+    to_export = np.linalg.inv(rig.export_to_vehicle)
+    return np.asarray(xyz, np.float64) @ to_export[:3, :3].T + to_export[:3, 3]
+
+
 def to_export_frame(boxes: Boxes3D, rig: Rig) -> Boxes3D:
     """Boxes from the vehicle frame into the rig's export (velodyne) frame."""
-    to_export = np.linalg.inv(rig.export_to_vehicle)
-    centers = boxes.centers @ to_export[:3, :3].T + to_export[:3, 3]
+    centers = _to_export_xyz(boxes.centers, rig)
     return Boxes3D(centers, boxes.sizes, boxes.yaw, boxes.labels, boxes.scores)
 
 
@@ -133,12 +138,9 @@ def export_sweep(
     labelled : int
         Label lines written (DontCare included).
     """
-    to_export = np.linalg.inv(rig.export_to_vehicle)
     c = sweep.cloud
-    xyz = c.xyz_m.astype(np.float64) @ to_export[:3, :3].T + to_export[:3, 3]
-    cloud = PointCloud(
-        xyz.astype(np.float32), c.intensity, c.ring, c.sensor_id, c.source, c.object_id
-    )
+    xyz = _to_export_xyz(c.xyz_m, rig).astype(np.float32)
+    cloud = PointCloud(xyz, c.intensity, c.ring, c.sensor_id, c.source, c.object_id)
     hits = np.array([np.count_nonzero(cloud.object_id == i) for i in sweep.object_ids])
     visible = visible_fraction(sweep.scene, rig, sweep.vehicle_to_world, sweep.object_ids, backend)
     labels = frame_labels(to_export_frame(sweep.objects, rig), hits, visible, export)

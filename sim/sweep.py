@@ -179,6 +179,11 @@ def merged_cloud(images: list[RangeImage]) -> PointCloud:
     return PointCloud.merge([image.to_points() for image in images])
 
 
+def _within_range(range_m: np.ndarray, sensor: SensorModel) -> np.ndarray:
+    """Rays whose first hit lies within the sensor's range limits (a miss has range inf)."""
+    return (range_m >= sensor.min_range_m) & (range_m <= sensor.max_range_m)
+
+
 def _first_hit_objects(scene: Scene, prims, sensor: SensorModel, backend: str) -> np.ndarray:
     """Object id of each ray's first hit that can return (see :class:`Hits`), -1 for the rest.
 
@@ -186,7 +191,7 @@ def _first_hit_objects(scene: Scene, prims, sensor: SensorModel, backend: str) -
     frame; no shading, only the hits and the range limits.
     """
     range_m, tag = cast_sweep(prims, sensor, backend=backend)
-    hit = (tag != NO_HIT) & (range_m >= sensor.min_range_m) & (range_m <= sensor.max_range_m)
+    hit = (tag != NO_HIT) & _within_range(range_m, sensor)
     hit[hit] = scene.tag_source[tag[hit]] != int(Source.NONE)
     return np.where(hit, scene.tag_object_id[tag], -1)
 
@@ -194,7 +199,7 @@ def _first_hit_objects(scene: Scene, prims, sensor: SensorModel, backend: str) -
 def _rays_within_range(prims, sensor: SensorModel, backend: str) -> int:
     """Rays that hit ``prims`` (one object's, in the sensor's frame) within the range limits."""
     range_m, _ = cast_sweep(prims, sensor, backend=backend)
-    return int(np.count_nonzero((range_m >= sensor.min_range_m) & (range_m <= sensor.max_range_m)))
+    return int(np.count_nonzero(_within_range(range_m, sensor)))
 
 
 def visible_fraction(
