@@ -16,6 +16,7 @@ pure-numpy twin, which the tests compare it with and which runs without numba.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +28,30 @@ from sim.scene import GROUND_TAG, MARKING_WIDTH_M, STRIPE_LENGTH_M, STRIPE_PERIO
 
 _GROUND, _BOX, _CYLINDER = 0, 1, 2
 _LINE_KIND = {"none": 0, "striped": 1, "continuous": 2}
+
+
+class Hits(NamedTuple):
+    """What one sweep's rays meet: the deterministic part of :func:`sim.sweep.render_sweep`.
+
+    Attributes
+    ----------
+    hard_range_m : ndarray of float32, shape (B, A)
+        Range of each ray's first hit within the rated range, inf where there
+        is none, 0 where it is the carrying vehicle's own body (such a ray has
+        no open part: it returns nothing in any weather).
+    ray : ndarray of int64, shape (k,)
+        Flat index of each ray whose first hit can return (not the carrying
+        vehicle, within the range limits), in ray order.
+    range_m, signal : ndarray of float64, shape (k,)
+        Its true range (m) and reflectivity x backscatter.
+    tag : ndarray of int32, shape (k,)
+    """
+
+    hard_range_m: np.ndarray
+    ray: np.ndarray
+    range_m: np.ndarray
+    signal: np.ndarray
+    tag: np.ndarray
 
 
 def shade_numpy(
@@ -55,12 +80,10 @@ def shade_numpy(
 
     Returns
     -------
-    ray : ndarray of int64, shape (k,)
-        Flat index of each ray that hits something other than the carrying
-        vehicle within the range limits.
-    range_m, signal : ndarray, shape (k,)
-    tag : ndarray of int32, shape (k,)
+    Hits
     """
+    own_body = (tag != NO_HIT) & (scene.tag_source[tag] == int(Source.NONE))
+    hard = np.where(own_body, 0.0, range_m).astype(np.float32)
     idx = np.flatnonzero(np.isfinite(range_m))
     r, t = range_m.ravel()[idx], tag.ravel()[idx]
     # The carrying vehicle's body (source NONE) occludes without returning.
@@ -81,7 +104,7 @@ def shade_numpy(
     if other.any():
         normals = surface_normals(prims, t[other], points[other])
         cos_inc[other] = np.abs(np.einsum("ij,ij->i", normals, d[other]))
-    return idx, r, rho * cos_inc, t
+    return Hits(hard, idx, r, rho * cos_inc, t)
 
 
 def _tag_tables(scene: Scene, prims: Primitives):
@@ -131,7 +154,8 @@ def _shade_kernel(
     tag_index,
     box_center,
     box_half,
-    box_yaw,
+    box_cos,
+    box_sin,
     cyl_center,
     cyl_z,
     cyl_radius,
@@ -140,30 +164,42 @@ def _shade_kernel(
     boundary_kind,
     road,
     limits,
-    out_signal,
+    hard,
+    ray,
+    hit_range,
+    signal,
+    hit_tag,
 ):
-    """Fill ``out_signal`` (B*A,) with each ray's signal, -1 where it has none."""
+    """Fill ``hard`` (B*A,) and the first k entries of the hit arrays (B*A,); returns k."""
     min_range, max_range = limits[0], limits[1]
     y_min, y_max, start_x = road[0], road[1], road[2]
     asphalt, marking, shoulder = road[3], road[4], road[5]
     period, stripe, half_width, exponent = road[6], road[7], road[8], road[9]
     n_beams, n_azimuth = range_m.shape
+    n_hits = 0
     for b in range(n_beams):
         for a in range(n_azimuth):
             k = b * n_azimuth + a
-            out_signal[k] = -1.0
             r = range_m[b, a]
-            if not (r <= max_range) or r < min_range:  # also rejects inf
-                continue
             t = tag[b, a]
-            if t == NO_HIT or tag_source[t] == 0:
+            if t != NO_HIT and tag_source[t] == 0:  # the carrying vehicle's body
+                hard[k] = 0.0
+                continue
+            hard[k] = r
+            if t == NO_HIT or not (r <= max_range) or r < min_range:  # also rejects inf
                 continue
             dx, dy, dz = dirs[b, a, 0], dirs[b, a, 1], dirs[b, a, 2]
             px, py, pz = dx * r, dy * r, dz * r
             kind = tag_kind[t]
             rho = tag_refl[t]
             if kind == _GROUND:
-                cos_inc = abs(dz) ** exponent
+                # x ** 0 is 1 and x ** 1 is x exactly: skip the pow for the usual exponents
+                if exponent == 0.0:
+                    cos_inc = 1.0
+                elif exponent == 1.0:
+                    cos_inc = abs(dz)
+                else:
+                    cos_inc = abs(dz) ** exponent
                 wx = s2w[0, 0] * px + s2w[0, 1] * py + s2w[0, 2] * pz + s2w[0, 3]
                 wy = s2w[1, 0] * px + s2w[1, 1] * py + s2w[1, 2] * pz + s2w[1, 3]
                 rho = asphalt if y_min <= wy <= y_max else shoulder
@@ -175,7 +211,7 @@ def _shade_kernel(
                             rho = marking
             elif kind == _BOX:
                 i = tag_index[t]
-                c, s = math.cos(box_yaw[i]), math.sin(box_yaw[i])
+                c, s = box_cos[i], box_sin[i]
                 qx, qy, qz = px - box_center[i, 0], py - box_center[i, 1], pz - box_center[i, 2]
                 lx, ly = c * qx + s * qy, c * qy - s * qx
                 gx = abs(lx) - box_half[i, 0]
@@ -197,10 +233,23 @@ def _shade_kernel(
                     cos_inc = abs(qx * dx + qy * dy) / rho_xy
                 else:
                     cos_inc = abs(dz)
-            out_signal[k] = rho * cos_inc
+            ray[n_hits] = k
+            hit_range[n_hits] = r
+            signal[n_hits] = rho * cos_inc
+            hit_tag[n_hits] = t
+            n_hits += 1
+    return n_hits
+
+
+def _cos_sin_kernel(angle, cos, sin):
+    """``cos``, ``sin`` of each angle (math's, as the shading kernel used them per hit)."""
+    for i in range(angle.shape[0]):
+        cos[i] = math.cos(angle[i])
+        sin[i] = math.sin(angle[i])
 
 
 _shade_kernel = compiled.jit(_shade_kernel)
+_cos_sin_kernel = compiled.jit(_cos_sin_kernel)
 
 
 def shade(
@@ -220,8 +269,13 @@ def shade(
         )
     kind, index = _tag_tables(scene, prims)
     boundary_y, boundary_kind, road = _road_arrays(scene)
-    signal = np.empty(range_m.size)
-    _shade_kernel(
+    box_cos, box_sin = np.empty(prims.n_boxes), np.empty(prims.n_boxes)
+    _cos_sin_kernel(prims.box_yaw, box_cos, box_sin)
+    n = range_m.size
+    hard = np.empty(range_m.shape, np.float32)
+    ray, hit_range, signal = np.empty(n, np.int64), np.empty(n), np.empty(n)
+    hit_tag = np.empty(n, np.int32)
+    k = _shade_kernel(
         range_m,
         tag,
         directions,
@@ -231,7 +285,8 @@ def shade(
         index,
         prims.box_center,
         prims.box_half,
-        prims.box_yaw,
+        box_cos,
+        box_sin,
         prims.cyl_center,
         prims.cyl_z,
         prims.cyl_radius,
@@ -240,7 +295,10 @@ def shade(
         boundary_kind,
         road,
         np.array([min_range_m, max_range_m]),
+        hard.reshape(-1),
+        ray,
+        hit_range,
         signal,
+        hit_tag,
     )
-    idx = np.flatnonzero(signal >= 0.0)
-    return idx, range_m.ravel()[idx], signal[idx], tag.ravel()[idx]
+    return Hits(hard, ray[:k], hit_range[:k], signal[:k], hit_tag[:k])

@@ -17,41 +17,16 @@ Gaussian noise of the sensor's accuracy.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from adathresh.types import InputError
+from sim import compiled
 from sim.lidar import Rig, SensorModel
 from sim.raycast import cast_sweep
 from sim.raycast.primitives import NO_HIT
 from sim.scan import PointCloud, RangeImage, Source
 from sim.scene import Scene, isolate
-from sim.shade import shade, shade_numpy
-
-
-class Hits(NamedTuple):
-    """What one sweep's rays meet (the deterministic part of :func:`render_sweep`).
-
-    Attributes
-    ----------
-    hard_range_m : ndarray, shape (B, A)
-        Range of each ray's first hit within the rated range, inf where there
-        is none, 0 where it is the carrying vehicle's own body (such a ray has
-        no open part: it returns nothing in any weather).
-    ray : ndarray of int, shape (k,)
-        Flat index of each ray whose first hit can return (not the carrying
-        vehicle, within the range limits).
-    range_m, signal : ndarray, shape (k,)
-        Its true range and reflectivity x backscatter.
-    tag : ndarray of int32, shape (k,)
-    """
-
-    hard_range_m: np.ndarray
-    ray: np.ndarray
-    range_m: np.ndarray
-    signal: np.ndarray
-    tag: np.ndarray
+from sim.shade import Hits, shade, shade_numpy
 
 
 def sweep_hits(
@@ -60,9 +35,8 @@ def sweep_hits(
     """Raycast and shade one sweep (no randomness)."""
     prims = scene.primitives.transformed(np.linalg.inv(sensor_to_world))
     range_m, tag = cast_sweep(prims, sensor, backend=backend)
-    own_body = (tag != NO_HIT) & (scene.tag_source[tag] == int(Source.NONE))
     shader = shade_numpy if backend == "numpy" else shade
-    ray, r, signal, t = shader(
+    return shader(
         scene,
         prims,
         range_m,
@@ -72,7 +46,6 @@ def sweep_hits(
         sensor.min_range_m,
         sensor.max_range_m,
     )
-    return Hits(np.where(own_body, 0.0, range_m), ray, r, signal, t)
 
 
 def render_sweep(
@@ -117,41 +90,108 @@ def render_sweep(
     noise = rng.standard_normal(len(r), np.float32) if cal.intensity_sigma else None
     intensity = cal.intensity(power, r, noise)
     # The sensor reports only measured ranges within its limits.
-    inside = np.flatnonzero((r >= cal.min_range_m) & (r <= cal.max_range_m))
-    idx, r, intensity, margin, t = (
-        idx[inside],
-        r[inside],
-        intensity[inside],
-        margin[inside],
-        t[inside],
+    inside = (r >= cal.min_range_m) & (r <= cal.max_range_m)
+    fill = _image_arrays if backend != "numpy" and compiled.enabled() else _image_arrays_numpy
+    arrays = fill(
+        (sensor.n_beams, sensor.n_azimuth),
+        idx,
+        inside,
+        r,
+        intensity,
+        margin,
+        t,
+        scene.tag_source,
+        scene.tag_object_id,
     )
-
-    n = sensor.n_rays
-    shape = (sensor.n_beams, sensor.n_azimuth)
-
-    def scatter(fill, values, dtype):
-        out = np.full(n, fill, dtype)
-        out[idx] = values
-        out = out.reshape(shape)
-        out.setflags(write=False)  # the range image takes it as it is, without a copy
-        return out
-
-    hard = hits.hard_range_m.astype(np.float32)
-    hard.setflags(write=False)
+    for array in (*arrays, hits.hard_range_m):
+        array.setflags(write=False)  # the range image takes them as they are, without a copy
+    range_m, intensity, source, object_id, margin = arrays
     return RangeImage(
-        scatter(np.inf, r, np.float32),
-        scatter(0.0, intensity, np.float32),
-        scatter(0, scene.tag_source[t], np.uint8),
-        scatter(-1, scene.tag_object_id[t], np.int32),
+        range_m,
+        intensity,
+        source,
+        object_id,
         sensor.elevation_deg,
         sensor.ray_azimuth_deg(),
         np.eye(4) if sensor_to_vehicle is None else sensor_to_vehicle,
         time_s,
         sensor_id,
-        scatter(0.0, margin, np.float32),
-        hard,
+        margin,
+        hits.hard_range_m,
         cal,
     )
+
+
+# dtype and no-return value of each return array of a range image
+_IMAGE_ARRAYS = ((np.float32, np.inf), (np.float32, 0.0), (np.uint8, 0), (np.int32, -1),
+                 (np.float32, 0.0))  # fmt: skip
+
+
+def _image_arrays_numpy(
+    shape, ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id
+):
+    """The return arrays of a sweep: range, intensity, source, object id, margin.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        (B, A), the sweep's rays.
+    ray : ndarray of int64, shape (m,)
+        Flat index of each detected return, ascending.
+    inside : ndarray of bool, shape (m,)
+        Whether its measured range lies within the sensor's limits (only those are reported).
+    range_m, intensity, margin : ndarray of float32, shape (m,)
+    tag : ndarray of int32, shape (m,)
+        Scene tag of the surface it comes from.
+    tag_source, tag_object_id : ndarray, shape (n_tags,)
+        The scene's source code (uint8) and object id (int32) per tag.
+
+    Returns
+    -------
+    tuple of 5 ndarray, shape (B, A)
+        float32 range (inf where no return), float32 intensity, uint8 source,
+        int32 object id (-1), float32 margin (0).
+    """
+    keep = np.flatnonzero(inside)
+    ray, t = ray[keep], tag[keep]
+    values = (range_m[keep], intensity[keep], tag_source[t], tag_object_id[t], margin[keep])
+    out = []
+    for (dtype, fill), value in zip(_IMAGE_ARRAYS, values, strict=True):
+        array = np.full(shape, fill, dtype)
+        array.reshape(-1)[ray] = value
+        out.append(array)
+    return tuple(out)
+
+
+def _image_arrays_kernel(
+    ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id,
+    out_range, out_intensity, out_source, out_object_id, out_margin,
+):  # fmt: skip
+    """Fill the flat (B*A,) return arrays of :func:`_image_arrays_numpy` in one pass."""
+    out_range[:] = np.inf
+    out_intensity[:] = 0.0
+    out_source[:] = 0
+    out_object_id[:] = -1
+    out_margin[:] = 0.0
+    for j in range(ray.shape[0]):
+        if inside[j]:
+            k = ray[j]
+            out_range[k] = range_m[j]
+            out_intensity[k] = intensity[j]
+            out_source[k] = tag_source[tag[j]]
+            out_object_id[k] = tag_object_id[tag[j]]
+            out_margin[k] = margin[j]
+
+
+_image_arrays_kernel = compiled.jit(_image_arrays_kernel)
+
+
+def _image_arrays(shape, ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id):
+    """:func:`_image_arrays_numpy` in one compiled pass (the same arrays, bit for bit)."""
+    out = tuple(np.empty(shape, dtype) for dtype, _ in _IMAGE_ARRAYS)
+    _image_arrays_kernel(ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id,
+                         *(array.reshape(-1) for array in out))  # fmt: skip
+    return out
 
 
 def render_rig(

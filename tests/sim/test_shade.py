@@ -12,11 +12,12 @@ from sim.traffic import RoadGeometry
 pytest.importorskip("numba")
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_shade_kernel_matches_numpy_twin(seed):
+@pytest.mark.parametrize("seed, exponent", [(0, 0.0), (1, 0.0), (2, 0.6), (3, 1.0)])
+def test_shade_kernel_matches_numpy_twin(seed, exponent):
     rng = np.random.default_rng(seed)
     road = RoadGeometry.straight(4, 3.75, length_m=1000)
-    static = build_static(road, SceneConfig(pole_spacing_m=20))
+    config = SceneConfig(pole_spacing_m=20, ground_incidence_exponent=exponent)
+    static = build_static(road, config)
     cars = [
         VehicleBox(
             i + 1,
@@ -47,21 +48,17 @@ def test_shade_kernel_matches_numpy_twin(seed):
         sensor.max_range_m,
     )
     fast, slow = shade(*args), shade_numpy(*args)
-    np.testing.assert_array_equal(fast[0], slow[0])  # the same rays can return
-    np.testing.assert_array_equal(fast[1], slow[1])
-    np.testing.assert_allclose(fast[2], slow[2], rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(fast[3], slow[3])
+    np.testing.assert_array_equal(fast.hard_range_m, slow.hard_range_m)
+    np.testing.assert_array_equal(fast.ray, slow.ray)  # the same rays can return
+    np.testing.assert_array_equal(fast.range_m, slow.range_m)
+    np.testing.assert_allclose(fast.signal, slow.signal, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(fast.tag, slow.tag)
+    # the ego's body blocks rays without returning: hard range 0, no hit
+    body = fast.hard_range_m.ravel() == 0
+    assert body.any() and not np.isin(fast.ray, np.flatnonzero(body)).any()
     # the scene exercises every branch: ground (asphalt, paint, shoulder), boxes, poles
-    assert {0} < set(np.unique(fast[3]).tolist())
-    assert (
-        len(
-            np.unique(
-                np.round(
-                    fast[2][fast[3] == 0]
-                    / np.abs(sensor.ray_directions().reshape(-1, 3)[fast[0][fast[3] == 0], 2]),
-                    6,
-                )
-            )
-        )
-        >= 3
-    )
+    assert {0} < set(np.unique(fast.tag).tolist())
+    on_ground = fast.tag == 0
+    cos_incidence = np.abs(sensor.ray_directions().reshape(-1, 3)[fast.ray[on_ground], 2])
+    reflectivity = fast.signal[on_ground] / cos_incidence**exponent
+    assert len(np.unique(np.round(reflectivity, 6))) >= 3

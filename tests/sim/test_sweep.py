@@ -176,3 +176,28 @@ def test_rig_merges_every_sensor_and_is_deterministic():
     assert not np.array_equal(a.xyz_m, frame(2).xyz_m)
     with pytest.raises(InputError, match="6 sensors"):
         render_rig(scene, rig, pose, [np.random.default_rng(0)])
+
+
+def test_compiled_range_image_arrays_match_their_numpy_twin():
+    pytest.importorskip("numba")
+    from sim.sweep import _image_arrays, _image_arrays_numpy
+
+    rng = np.random.default_rng(4)
+    shape, m, n_tags = (4, 50), 120, 7
+    ray = np.sort(rng.choice(shape[0] * shape[1], m, replace=False))
+    args = (
+        shape,
+        ray,
+        rng.random(m) < 0.8,
+        rng.uniform(1, 100, m).astype(np.float32),
+        rng.random(m, np.float32),
+        rng.uniform(1, 5, m).astype(np.float32),
+        rng.integers(0, n_tags, m).astype(np.int32),
+        rng.integers(1, 9, n_tags).astype(np.uint8),
+        rng.integers(-1, 30, n_tags).astype(np.int32),
+    )
+    fast, slow = _image_arrays(*args), _image_arrays_numpy(*args)
+    for a, b in zip(fast, slow, strict=True):
+        assert a.shape == shape and a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    assert np.isinf(slow[0]).sum() == shape[0] * shape[1] - args[2].sum()
