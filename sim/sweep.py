@@ -215,8 +215,58 @@ def render_rig(
 
 
 def merged_cloud(images: list[RangeImage]) -> PointCloud:
-    """The returns of several sweeps as one cloud in the vehicle frame."""
-    return PointCloud.merge([image.to_points() for image in images])
+    """The returns of several sweeps as one cloud in the vehicle frame.
+
+    The points of :meth:`RangeImage.to_points` of each sweep, in sweep
+    order, written by one compiled pass per sweep into the merged arrays
+    (the same values bit for bit); the numpy path merges the sweeps' clouds.
+    """
+    if not (compiled.enabled() and images):
+        return PointCloud.merge([image.to_points() for image in images])
+    counts = [np.count_nonzero(image.source) for image in images]  # a return has a source
+    n = sum(counts)
+    xyz, intensity = np.empty((n, 3), np.float32), np.empty(n, np.float32)
+    ring, sensor_id, source = (np.empty(n, np.uint8) for _ in range(3))
+    object_id = np.empty(n, np.int32)
+    start = 0
+    for image, count in zip(images, counts, strict=True):
+        end = start + count
+        _points_kernel(
+            image.range_m.reshape(-1),
+            image.intensity.reshape(-1),
+            image.source.reshape(-1),
+            image.object_id.reshape(-1),
+            image._vehicle_directions(),
+            image.sensor_to_vehicle[:3, 3].copy(),
+            image.shape[1],
+            xyz[start:end],
+            intensity[start:end],
+            ring[start:end],
+            source[start:end],
+            object_id[start:end],
+        )
+        sensor_id[start:end] = image.sensor_id
+        start = end
+    return PointCloud(xyz, intensity, ring, sensor_id, source, object_id)
+
+
+def _points_kernel(range_m, intensity, source, object_id, directions, origin, n_azimuth,
+                   out_xyz, out_intensity, out_ring, out_source, out_object_id):  # fmt: skip
+    """Write the returns of one sweep (flat (B*A,) arrays) as points, in ray order."""
+    j = 0
+    for k in range(range_m.shape[0]):
+        if source[k] != 0:
+            r = np.float64(range_m[k])
+            for axis in range(3):
+                out_xyz[j, axis] = directions[k, axis] * r + origin[axis]
+            out_intensity[j] = intensity[k]
+            out_ring[j] = k // n_azimuth
+            out_source[j] = source[k]
+            out_object_id[j] = object_id[k]
+            j += 1
+
+
+_points_kernel = compiled.jit(_points_kernel)
 
 
 def _within_range(range_m: np.ndarray, sensor: SensorModel) -> np.ndarray:

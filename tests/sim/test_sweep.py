@@ -8,7 +8,7 @@ from scipy.special import ndtr
 
 from adathresh.types import InputError
 from sim.lidar import bus_6x32, car_1x32, hdl32e, hdl64e, level_pose
-from sim.scan import Source
+from sim.scan import PointCloud, Source
 from sim.scene import SceneConfig, VehicleBox, assemble, build_static
 from sim.sweep import merged_cloud, render_rig, render_sweep, sweep_hits
 from sim.traffic import RoadGeometry
@@ -201,3 +201,19 @@ def test_compiled_range_image_arrays_match_their_numpy_twin():
         assert a.shape == shape and a.dtype == b.dtype
         np.testing.assert_array_equal(a, b)
     assert np.isinf(slow[0]).sum() == shape[0] * shape[1] - args[2].sum()
+
+
+def test_compiled_merged_cloud_equals_the_merged_clouds_of_each_sweep():
+    pytest.importorskip("numba")
+    rig = bus_6x32()
+    cars = [VehicleBox(i + 1, 520.0 + 9 * i, -4.0 + 3 * (i % 3), 0.1 * i, 4.5, 1.8, 1.5, 0.5)
+            for i in range(5)]  # fmt: skip
+    images = render_rig(_scene(cars), rig, level_pose(500.0, 0.0, 0.0, 0.2),
+                        [np.random.default_rng(s) for s in range(6)])  # fmt: skip
+    fast = merged_cloud(images)
+    slow = PointCloud.merge([image.to_points() for image in images])
+    assert len(fast) == sum(int(np.isfinite(image.range_m).sum()) for image in images) > 1000
+    for name, column in slow.columns().items():
+        assert fast.columns()[name].dtype == column.dtype
+        np.testing.assert_array_equal(fast.columns()[name], column, err_msg=name)
+    assert merged_cloud([]).xyz_m.shape == (0, 3)
