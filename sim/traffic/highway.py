@@ -25,6 +25,13 @@ all-pairs collision loop, a fifth in ``get_closest_lane_index``):
   that aborts a lane change into a gap another vehicle is taking scans the
   vehicles themselves, not across the seam: a difference that lives at the
   window's edge, beyond what the sensors see.)
+* highway-env's drivers and lane keeping clip Python floats with
+  ``np.clip`` about 170 times per step on a busy road (4 us each on a quiet
+  machine, a third of what the vehicles' own code costs): the modules that
+  do get a copy of the numpy namespace whose ``clip`` takes finite float
+  scalars in plain comparisons, with numpy's result to the bit, signed
+  zeros included (:func:`fast_scalar_clip`; anything else goes to
+  ``np.clip``).
 * Lane changes are already decided at 1 Hz: highway-env's MOBIL runs once
   per ``LANE_CHANGE_DELAY`` (1 s) per vehicle, not at the 10 Hz frame rate.
 * No gymnasium environment: ``import highway_env`` registers every
@@ -54,7 +61,9 @@ import math
 import sys
 from bisect import bisect_left
 from operator import itemgetter
-from types import SimpleNamespace
+from types import ModuleType, SimpleNamespace
+
+import numpy as np
 
 from adathresh.errors import MissingDependency
 from sim.traffic.frames import highway_to_world
@@ -80,9 +89,57 @@ def _complete_package(package, spec):
     return complete
 
 
+def _scalar_clip(a, a_min, a_max, *args, **kwargs):
+    """``np.clip`` with a plain-Python path for a float scalar between non-NaN scalar bounds.
+
+    numpy clips as ``min(max(a, a_min), a_max)`` where a bound replaces ``a``
+    only when strictly beyond it (so ``clip(0.0, -0.0, 1)`` is 0.0), NaN
+    anywhere gives NaN, and a float scalar comes back as ``np.float64``;
+    the plain path does exactly that for the cases it takes.
+    """
+    if (
+        not (args or kwargs)
+        and type(a) in _FLOATS
+        and type(a_min) in _BOUNDS
+        and type(a_max) in _BOUNDS
+        and a == a
+        and a_min == a_min
+        and a_max == a_max
+    ):
+        if a_min > a:
+            a = a_min
+        if a_max < a:
+            a = a_max
+        return np.float64(a)
+    return np.clip(a, a_min, a_max, *args, **kwargs)
+
+
+_FLOATS = (float, np.float64)
+_BOUNDS = (int, float, np.float64)
+_NUMPY_WITH_SCALAR_CLIP = ModuleType("numpy")
+_NUMPY_WITH_SCALAR_CLIP.__dict__.update(vars(np))
+_NUMPY_WITH_SCALAR_CLIP.clip = _scalar_clip
+_CLIPPING_MODULES = ("utils", "controller", "behavior")
+
+
+def fast_scalar_clip(enabled: bool = True) -> None:
+    """Give highway-env's clipping modules the fast scalar ``clip`` (or numpy's own back).
+
+    The results are numpy's to the bit (``tests/sim/test_traffic_road.py``
+    runs traffic both ways); only the time changes (4 us against 0.2 us per
+    call on a quiet machine).
+    """
+    hw = highway_env_modules()
+    for name in _CLIPPING_MODULES:
+        getattr(hw, name).np = _NUMPY_WITH_SCALAR_CLIP if enabled else np
+
+
 @functools.cache
 def highway_env_modules() -> SimpleNamespace:
-    """highway-env's road and vehicle modules, imported without its environments."""
+    """highway-env's road and vehicle modules, imported without its environments.
+
+    Their ``np.clip`` is the fast scalar one (:func:`fast_scalar_clip`).
+    """
     if "highway_env" not in sys.modules:
         spec = importlib.util.find_spec("highway_env")
         if spec is None:
@@ -93,7 +150,10 @@ def highway_env_modules() -> SimpleNamespace:
     # utils first: highway-env's modules import it as an attribute of the package.
     names = ("utils", "road.lane", "road.road", "vehicle.kinematics", "vehicle.controller")
     modules = {n: importlib.import_module(f"highway_env.{n}") for n in (*names, "vehicle.behavior")}
-    return SimpleNamespace(**{n.rsplit(".", 1)[-1]: m for n, m in modules.items()})
+    hw = SimpleNamespace(**{n.rsplit(".", 1)[-1]: m for n, m in modules.items()})
+    for name in _CLIPPING_MODULES:
+        getattr(hw, name).np = _NUMPY_WITH_SCALAR_CLIP
+    return hw
 
 
 # ------------------------------------------------------------------ the road

@@ -57,6 +57,40 @@ def test_indexed_road_gives_bit_identical_states_to_highway_env(driver):
     assert any(a.crashed for a in states[-1].actors)
 
 
+@pytest.mark.parametrize("driver", ["idm", "linear"])
+def test_fast_scalar_clip_gives_bit_identical_states_to_numpys_clip(driver):
+    accels = np.random.default_rng(5).uniform(-1.0, 1.0, 150)
+    runs = []
+    try:
+        for fast in (True, False):
+            highway.fast_scalar_clip(fast)
+            traffic = twin("indexed", driver=driver, ego_speed_mps=35.0)
+            runs.append([traffic.reset(seed=2)] + [traffic.step(a) for a in accels])
+    finally:
+        highway.fast_scalar_clip(True)
+    assert runs[0] == runs[1]  # every float of every actor, exactly
+    assert lane_changes(runs[0]) >= 3  # steering clips in lane changes too
+
+
+def test_scalar_clip_is_numpys_clip_to_the_bit():
+    values = [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.0, math.inf, -math.inf, math.nan, math.pi / 4]
+    bounds = [-1, 1, 0, -0.0, 0.0, -math.pi / 4, np.float64(0.5), math.nan, math.inf, -math.inf]
+    values += list(np.random.default_rng(0).normal(size=200))
+    near = [b + d for b in (-1.0, 1.0, math.pi / 4, 0.5) for d in (-1e-4, -1e-12, 1e-12, 1e-4)]
+    values += near + [np.nextafter(b, t) for b in (-1.0, 1.0, 0.5) for t in (-2, 2)]
+    for a in values:
+        for a_min in bounds:
+            for a_max in bounds:
+                for x in (float(a), np.float64(a)):
+                    want, got = np.clip(x, a_min, a_max), highway._scalar_clip(x, a_min, a_max)
+                    assert type(got) is type(want)
+                    assert np.array_equal(got, want, equal_nan=True)
+                    assert np.signbit(got) == np.signbit(want)
+    # what the plain path does not take goes to numpy
+    assert highway._scalar_clip(5, 0, 3) == 3 and type(highway._scalar_clip(5, 0, 3)) is np.int64
+    np.testing.assert_array_equal(highway._scalar_clip(np.array([-2.0, 2.0]), -1, 1), [-1, 1])
+
+
 def random_road(rng, n: int, lanes: int = 4):
     """Vehicles at random positions, some between lanes, some at the same x (ties)."""
     network = highway.make_network(lanes, 4.0, 30.0, "indexed")
