@@ -157,12 +157,48 @@ def highway_env_modules() -> SimpleNamespace:
 
 
 # ------------------------------------------------------------------ the road
-def _lanes(lanes_count: int, lane_width_m: float, speed_limit_mps: float) -> list:
-    """Parallel straight lanes from x = 0 along +x, highway-env's markings, any lane width."""
+@functools.cache
+def _axis_lane_class() -> type:
+    hw = highway_env_modules()
+
+    class AxisLane(hw.lane.StraightLane):
+        """A straight lane along +x whose local coordinates skip numpy on two scalars.
+
+        highway-env projects ``position - start`` on the lane's unit
+        direction (1, 0) and its lateral one (-0, 1) with two ``np.dot``
+        calls (about 110 per step on a busy road); the same two sums of
+        products, written out from +0.0 as numpy's sum starts, give the same
+        floats, signed zeros included (multiplying by 1 or 0 is exact, so
+        the order and fusing of the sums cannot matter).
+        """
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            if self.direction[1] != 0.0 or self.direction[0] != 1.0:
+                raise ValueError("AxisLane: the lane must run along +x")
+            self._start = (float(self.start[0]), float(self.start[1]))
+            self._axes = (*map(float, self.direction), *map(float, self.direction_lateral))
+
+        def local_coordinates(self, position) -> tuple[float, float]:
+            dx, dy = float(position[0]) - self._start[0], float(position[1]) - self._start[1]
+            ux, uy, lx, ly = self._axes
+            # np.dot sums from +0.0, which decides the sign of a zero result
+            return 0.0 + dx * ux + dy * uy, 0.0 + dx * lx + dy * ly
+
+    return AxisLane
+
+
+def _lanes(lanes_count: int, lane_width_m: float, speed_limit_mps: float, backend: str) -> list:
+    """Parallel straight lanes from x = 0 along +x, highway-env's markings, any lane width.
+
+    highway-env's ``StraightLane`` for the ``highway-env`` backend, the same
+    lanes as :class:`AxisLane` for ``indexed``.
+    """
     hw = highway_env_modules()
     line = hw.lane.LineType
+    lane_class = hw.lane.StraightLane if backend == "highway-env" else _axis_lane_class()
     return [
-        hw.lane.StraightLane(
+        lane_class(
             [0.0, lane * lane_width_m],
             [ROAD_LENGTH_M, lane * lane_width_m],
             width=lane_width_m,
@@ -413,7 +449,7 @@ def make_network(lanes_count: int, lane_width_m: float, speed_limit_mps: float, 
     :class:`ParallelLanes` for the ``indexed`` backend, highway-env's own
     ``RoadNetwork`` for ``highway-env``.
     """
-    lanes = _lanes(lanes_count, lane_width_m, speed_limit_mps)
+    lanes = _lanes(lanes_count, lane_width_m, speed_limit_mps, backend)
     if backend == "highway-env":
         network = highway_env_modules().road.RoadNetwork()
         for lane in lanes:

@@ -124,9 +124,23 @@ def test_neighbour_search_matches_highway_env_on_random_layouts():
     assert checked == 20 * 24 * 4
 
 
+def test_axis_lane_coordinates_are_highway_envs_to_the_bit():
+    stock = highway._lanes(3, 3.5, 30.0, "highway-env")
+    axis = highway._lanes(3, 3.5, 30.0, "indexed")
+    rng = np.random.default_rng(2)
+    positions = np.column_stack([rng.uniform(-50, 1e4, 500), rng.uniform(-5, 12, 500)])
+    positions = np.vstack([positions, [[0.0, 0.0], [-0.0, -0.0], [0.0, 3.5], [-0.0, 7.0]]])
+    for fast, slow in zip(axis, stock, strict=True):
+        for position in positions:
+            got, want = fast.local_coordinates(position), slow.local_coordinates(position)
+            assert got == want and np.signbit(got).tolist() == np.signbit(want).tolist()
+    with pytest.raises(ValueError, match="along"):
+        highway._axis_lane_class()([0.0, 0.0], [0.0, 10.0])
+
+
 def test_closest_lane_matches_highway_env():
     hw = highway.highway_env_modules()
-    lanes = highway._lanes(5, 3.75, 30.0)
+    lanes = highway._lanes(5, 3.75, 30.0, "highway-env")
     parallel = highway.make_network(5, 3.75, 30.0, "indexed")
     stock = hw.road.RoadNetwork()
     for lane in lanes:
