@@ -76,12 +76,8 @@ from scipy import ndimage
 
 from adathresh.config import Config, nested, param
 from adathresh.types import Boxes3D, InputError, frozen_array
+from sim import compiled
 from sim.scan import SensorPoints
-
-try:
-    import numba
-except ImportError:  # the [fast] extra is optional
-    numba = None
 
 #: Feature names, in the order of :attr:`Detections.features`' columns.
 FEATURES = (
@@ -486,11 +482,29 @@ def nearest_horizontal_range(xy: np.ndarray, origins_xy: np.ndarray) -> np.ndarr
     xy : ndarray, shape (n, 2)
     origins_xy : ndarray, shape (k, 2)
     """
+    origins_xy = np.asarray(origins_xy, dtype=np.float64)
+    if compiled.enabled() and len(origins_xy):
+        out = np.empty(len(xy))
+        _nearest_range_kernel(np.asarray(xy, np.float64), np.ascontiguousarray(origins_xy), out)
+        return out
     best = None
-    for ox, oy in np.asarray(origins_xy, dtype=np.float64):
+    for ox, oy in origins_xy:
         d2 = (xy[:, 0] - ox) ** 2 + (xy[:, 1] - oy) ** 2
         best = d2 if best is None else np.minimum(best, d2)
     return np.sqrt(best)
+
+
+def _nearest_range_kernel(xy, origins_xy, out):
+    """:func:`nearest_horizontal_range` point by point (the same squares, minimum and root)."""
+    for i in range(xy.shape[0]):
+        best = np.inf
+        for k in range(origins_xy.shape[0]):
+            dx, dy = xy[i, 0] - origins_xy[k, 0], xy[i, 1] - origins_xy[k, 1]
+            best = min(best, dx * dx + dy * dy)
+        out[i] = np.sqrt(best)
+
+
+_nearest_range_kernel = compiled.jit(_nearest_range_kernel)
 
 
 def cluster_cells(xy: np.ndarray, cell_m: float) -> np.ndarray:
@@ -519,10 +533,34 @@ def cluster_cells(xy: np.ndarray, cell_m: float) -> np.ndarray:
 
 
 def _segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An order that groups equal labels (in increasing label order), and each group's start."""
+    """An order that groups equal labels (in increasing label order), and each group's start.
+
+    The order is the stable sort's (equal labels keep their order): a
+    counting sort where the labels span few values (compiled), else numpy's.
+    """
+    if compiled.enabled() and len(labels):
+        low = int(labels.min())
+        span = int(labels.max()) - low + 1
+        if span <= 4 * len(labels) + 1024:
+            counts = np.bincount(labels - low, minlength=span)
+            offsets = np.r_[0, np.cumsum(counts)[:-1]]
+            order = np.empty(len(labels), np.int64)
+            _counting_order_kernel(labels, low, offsets.copy(), order)
+            return order, offsets[counts > 0]
     order = np.argsort(labels, kind="stable")
     sorted_labels = labels[order]
     return order, np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+
+
+def _counting_order_kernel(labels, low, next_slot, order):
+    """Place each index at its label's next slot (``next_slot``: each label's first)."""
+    for i in range(labels.shape[0]):
+        k = labels[i] - low
+        order[next_slot[k]] = i
+        next_slot[k] += 1
+
+
+_counting_order_kernel = compiled.jit(_counting_order_kernel)
 
 
 @dataclass(frozen=True)
@@ -607,13 +645,12 @@ def _closeness_kernel(x, y, starts, cos_a, sin_a, floor, lo, hi, best_angle):
                 lo[g, 0], lo[g, 1], hi[g, 0], hi[g, 1] = umin, vmin, umax, vmax
 
 
-if numba is not None:
-    _closeness_kernel = numba.njit(cache=True)(_closeness_kernel)
+_closeness_kernel = compiled.jit(_closeness_kernel)
 
 
 def fit_rectangles(xy: np.ndarray, starts: np.ndarray, step_deg: float) -> _Rectangles:
     """:func:`fit_rectangles_numpy`, compiled (the numpy twin without numba)."""
-    if numba is None:
+    if not compiled.enabled():
         return fit_rectangles_numpy(xy, starts, step_deg)
     angles = _closeness_angles(step_deg)
     m = len(starts)
@@ -834,17 +871,23 @@ class DensityDetector:
         if maybe.any():
             big = np.flatnonzero(maybe)
             oversized[big], linear[big] = self._oversized(grouped, starts, big)
-        cut = (oversized & ~linear)[label]
+        tiled = oversized & ~linear
+        cut = tiled[label]
         key = label.copy()
+        bound = len(starts)  # the keys lie in [0, bound)
         if cut.any():
-            size = np.array([cfg.cluster.tile_length_m, cfg.cluster.tile_width_m])
-            tile = np.floor(xy[cut] / size).astype(np.int64)
-            tile -= tile.min(axis=0)
-            span = tile.max(axis=0) + 1
-            # Each (component, tile) pair becomes a label beyond every component's.
-            key[cut] = label.max() + 1 + (label[cut] * span[0] + tile[:, 0]) * span[1] + tile[:, 1]
-        dense = np.unique(key, return_inverse=True)[1].reshape(-1)
-        return np.where(linear[label], -1, dense)
+            xc, yc = xy[cut, 0], xy[cut, 1]
+            tx = np.floor(xc / cfg.cluster.tile_length_m).astype(np.int64)
+            ty = np.floor(yc / cfg.cluster.tile_width_m).astype(np.int64)
+            tx -= tx.min()
+            ty -= ty.min()
+            span_x, span_y = int(tx.max()) + 1, int(ty.max()) + 1
+            # Each (component, tile) pair becomes a key beyond every component's label,
+            # in the order of (label, tile x, tile y): the tiled components by their rank.
+            rank = (np.cumsum(tiled) - 1)[label[cut]]
+            key[cut] = bound + (rank * span_x + tx) * span_y + ty
+            bound += int(tiled.sum()) * span_x * span_y
+        return np.where(linear[label], -1, _dense_ranks(key, bound))
 
     def _oversized(self, grouped, starts, which) -> tuple[np.ndarray, np.ndarray]:
         """For the components ``which``, whether they are oversized and whether linear."""
@@ -1010,6 +1053,20 @@ class DensityDetector:
         return Boxes3D(centre, size, _wrap(heading), self._class_names[cls]), features, member
 
 
+def _dense_ranks(key: np.ndarray, bound: int) -> np.ndarray:
+    """``np.unique(key, return_inverse=True)[1]`` for integer keys in [0, bound).
+
+    Each key's rank among the distinct keys, from a table of the keys
+    present where ``bound`` is not much more than the number of keys
+    (linear time), else by numpy's sort.
+    """
+    if bound > 4 * len(key) + 65_536:
+        return np.unique(key, return_inverse=True)[1].reshape(-1)
+    present = np.zeros(bound, bool)
+    present[key] = True
+    return (np.cumsum(present) - 1)[key]
+
+
 def _anchored_centre(lo, hi, size, sensor):
     """Box centre along one axis: the visible span's near edge plus half the size, away."""
     mid = 0.5 * (lo + hi)
@@ -1037,10 +1094,28 @@ def _group_sample(group: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np
         Their groups.
     """
     stride = np.maximum(1, -(-counts // SAMPLE_POINTS))  # ceil(count / SAMPLE_POINTS)
+    if compiled.enabled():
+        index = np.empty(len(group), np.int64)
+        index = index[: _strided_kernel(np.asarray(counts, np.int64), stride, index)]
+        return index, group[index]
     starts = np.r_[0, np.cumsum(counts)[:-1]]
     rank = np.arange(len(group)) - starts[group]
     index = np.flatnonzero(rank % stride[group] == 0)
     return index, group[index]
+
+
+def _strided_kernel(counts, stride, out):
+    """Write every ``stride[g]``-th index of each group ``g`` (groups in turn); returns how many."""
+    j, start = 0, 0
+    for g in range(counts.shape[0]):
+        for rank in range(0, counts[g], stride[g]):
+            out[j] = start + rank
+            j += 1
+        start += counts[g]
+    return j
+
+
+_strided_kernel = compiled.jit(_strided_kernel)
 
 
 def _group_median(values: np.ndarray, group: np.ndarray, m: int) -> np.ndarray:

@@ -298,3 +298,61 @@ def test_compiled_rectangle_fit_agrees_with_its_numpy_twin():
     np.testing.assert_array_equal(compiled.theta, twin.theta)
     np.testing.assert_allclose(compiled.lo, twin.lo, rtol=0, atol=1e-12)
     np.testing.assert_allclose(compiled.hi, twin.hi, rtol=0, atol=1e-12)
+
+
+def test_compiled_detector_passes_equal_the_numpy_path(monkeypatch):
+    """Counting sorts, strided samples, dense tile keys and nearest ranges, both ways, exactly."""
+    pytest.importorskip("numba")
+    from sim import compiled
+
+    cars = [_car_ahead(d, y_m=y, object_id=10 + i) for i, (d, y) in
+            enumerate([(12.0, 0.0), (30.0, 4.0), (-18.0, -4.0), (55.0, 0.0)])]  # fmt: skip
+    cloud, poses = _cloud(cars, rig=bus_6x32(), scene_config=SceneConfig(pole_spacing_m=25))
+    rng = np.random.default_rng(3)
+    # a fog-like mass around the rig (tiled) and a far scatter of single points
+    angle, radius = rng.uniform(0, 2 * np.pi, 6000), rng.uniform(3.0, 9.0, 6000)
+    mass = np.column_stack(
+        [radius * np.cos(angle), radius * np.sin(angle), rng.uniform(0.5, 2.5, 6000)]
+    )
+    far = rng.uniform([-90, -40, 0.5], [90, 40, 2.0], (300, 3))
+    xyz = np.vstack([cloud.xyz_m, mass, far]).astype(np.float32)
+    n = len(xyz)
+    points = SensorPoints(xyz, rng.random(n, np.float32), np.zeros(n), rng.integers(0, 6, n), poses)
+    fast = DETECTOR.candidates(points)
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = DETECTOR.candidates(points)
+    np.testing.assert_array_equal(fast.point_candidate, slow.point_candidate)
+    np.testing.assert_array_equal(fast.features, slow.features)
+    for name in ("centers", "sizes", "yaw", "labels"):
+        np.testing.assert_array_equal(getattr(fast.boxes, name), getattr(slow.boxes, name))
+    assert len(fast.boxes) >= 8  # the cars and the mass's tiles
+
+
+def test_detector_helpers_equal_their_numpy_forms(monkeypatch):
+    pytest.importorskip("numba")
+    from sim import compiled
+    from sim.detector import _dense_ranks, _group_sample, _segments, nearest_horizontal_range
+
+    rng = np.random.default_rng(8)
+    dense = rng.integers(-1, 40, 5000)
+    sparse = rng.choice([-7, 3, 10**9], 300)  # too spread for a counting sort
+    counts = rng.integers(1, 900, 30)
+    group = np.repeat(np.arange(30), counts)
+    xy = rng.uniform(-80, 80, (4000, 2))
+    origins = rng.uniform(-3, 3, (6, 2))
+    fast = [_segments(dense), _segments(sparse), _group_sample(group, counts)]
+    fast_range = nearest_horizontal_range(xy, origins)
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = [_segments(dense), _segments(sparse), _group_sample(group, counts)]
+    for (a, b), (c, d) in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(a, c)
+        np.testing.assert_array_equal(b, d)
+    np.testing.assert_array_equal(fast_range, nearest_horizontal_range(xy, origins))
+    np.testing.assert_array_equal(fast[0][0], np.argsort(dense, kind="stable"))
+    for key, bound in (
+        (rng.integers(0, 50, 2000), 50),
+        (rng.choice([0, 5, 10**7], 100), 10**7 + 1),
+    ):
+        np.testing.assert_array_equal(
+            _dense_ranks(key, bound), np.unique(key, return_inverse=True)[1].reshape(-1)
+        )
