@@ -569,13 +569,16 @@ def _transformed(boxes: Boxes3D, pose: np.ndarray) -> Boxes3D:
 
 def detection_sources(detections: Detections, cloud: PointCloud) -> list[tuple[str, ...]]:
     """Per detection, the ground-truth sources of at least :data:`SOURCE_SHARE` of its points."""
-    m = len(detections)
+    m, n_sources = len(detections), len(SOURCE_NAMES)
     member = detections.point_detection >= 0
-    table = np.zeros((m, len(SOURCE_NAMES)), np.int64)
-    np.add.at(table, (detections.point_detection[member], cloud.source[member]), 1)
+    pair = detections.point_detection[member].astype(np.int64) * n_sources + cloud.source[member]
+    table = np.bincount(pair, minlength=m * n_sources).reshape(m, n_sources)
     share = table / np.maximum(table.sum(axis=1, keepdims=True), 1)
+    ranked = np.argsort(-share, axis=1)  # per row, as np.argsort(-row)
+    shown = np.take_along_axis(share, ranked, axis=1) >= SOURCE_SHARE
     return [
-        tuple(SOURCE_NAMES[k] for k in np.argsort(-row) if row[k] >= SOURCE_SHARE) for row in share
+        tuple(SOURCE_NAMES[k] for k, ok in zip(order, keep, strict=True) if ok)
+        for order, keep in zip(ranked.tolist(), shown.tolist(), strict=True)
     ]
 
 
