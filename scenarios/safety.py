@@ -68,7 +68,6 @@ from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
 import numpy as np
-from scipy import stats
 
 from adathresh.types import InputError, frozen_array
 from scenarios.report import table
@@ -398,6 +397,8 @@ def garwood(k: int, confidence: float = 0.95) -> tuple[float, float]:
     low, high : float
         ``chi2.ppf(alpha/2, 2k) / 2`` (0 for k = 0) and ``chi2.ppf(1 - alpha/2, 2k + 2) / 2``.
     """
+    from scipy import stats  # here, not at import: episode workers never need it (0.4 s)
+
     k = count("count", k)
     alpha = 1.0 - confidence
     low = stats.chi2.ppf(alpha / 2, 2 * k) / 2 if k else 0.0
@@ -406,6 +407,8 @@ def garwood(k: int, confidence: float = 0.95) -> tuple[float, float]:
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Exact (Clopper-Pearson) interval for a proportion ``k`` of ``n`` (n >= 1)."""
+    from scipy import stats  # here, not at import: episode workers never need it (0.4 s)
+
     n = count("n", n, 1)
     k = count("k", k, 0, n)
     alpha = 1.0 - confidence

@@ -72,7 +72,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from adathresh.config import Config, nested, param
 from adathresh.types import Boxes3D, InputError, frozen_array
@@ -528,8 +527,78 @@ def cluster_cells(xy: np.ndarray, cell_m: float) -> np.ndarray:
     cy -= cy.min()
     grid = np.zeros((cx.max() + 1, cy.max() + 1), bool)
     grid[cx, cy] = True
-    labels, _ = ndimage.label(grid, structure=np.ones((3, 3), bool))
-    return labels[cx, cy].astype(np.int64) - 1
+    return grid_components(grid)[cx, cy].astype(np.int64) - 1
+
+
+def grid_components(grid: np.ndarray) -> np.ndarray:
+    """8-connected components of a boolean grid, numbered as ``scipy.ndimage.label`` does.
+
+    Parameters
+    ----------
+    grid : ndarray of bool, shape (X, Y)
+
+    Returns
+    -------
+    ndarray of int32, shape (X, Y)
+        0 on empty cells; 1, 2, ... by each component's first cell in C
+        (row-major) order. Compiled: one union-find raster pass (scipy's
+        ndimage, imported only without numba, costs 0.35 s to import).
+    """
+    if not compiled.enabled():
+        from scipy import ndimage
+
+        return ndimage.label(grid, structure=np.ones((3, 3), bool))[0]
+    labels = np.zeros(grid.shape, np.int32)
+    scratch = int(np.count_nonzero(grid)) + 1
+    _components_kernel(grid, labels, np.empty(scratch, np.int64), np.empty(scratch, np.int64))
+    return labels
+
+
+def _components_kernel(grid, labels, parent, final):
+    """Label ``grid``'s 8-connected components into ``labels`` (scratch: cells + 1 each)."""
+    n_rows, n_cols = grid.shape
+    provisional = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if not grid[i, j]:
+                continue
+            root = 0  # the smallest root among the neighbours already scanned
+            for di, dj in ((-1, -1), (-1, 0), (-1, 1), (0, -1)):
+                a, b = i + di, j + dj
+                if 0 <= a < n_rows and 0 <= b < n_cols and labels[a, b]:
+                    r = labels[a, b]
+                    while parent[r] != r:
+                        r = parent[r]
+                    if root == 0:
+                        root = r
+                    elif r != root:  # two components meet: the later root joins the earlier
+                        low, high = min(r, root), max(r, root)
+                        parent[high] = low
+                        root = low
+            if root == 0:
+                provisional += 1
+                parent[provisional] = provisional
+                root = provisional
+            labels[i, j] = root
+    # A component's root is its smallest provisional label, the one of its first cell:
+    # numbering the roots in increasing order numbers the components by first cell.
+    count = 0
+    for label in range(1, provisional + 1):
+        r = label
+        while parent[r] != r:
+            r = parent[r]
+        if r == label:
+            count += 1
+            final[label] = count
+        else:
+            final[label] = final[r]  # r < label: numbered already
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if labels[i, j]:
+                labels[i, j] = final[labels[i, j]]
+
+
+_components_kernel = compiled.jit(_components_kernel)
 
 
 def _segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -356,3 +356,21 @@ def test_detector_helpers_equal_their_numpy_forms(monkeypatch):
         np.testing.assert_array_equal(
             _dense_ranks(key, bound), np.unique(key, return_inverse=True)[1].reshape(-1)
         )
+
+
+def test_grid_components_number_as_scipy_ndimage_does():
+    pytest.importorskip("numba")
+    from scipy import ndimage
+
+    from sim.detector import grid_components
+
+    rng = np.random.default_rng(11)
+    eight = np.ones((3, 3), bool)
+    grids = [rng.random(tuple(rng.integers(1, 30, 2))) < rng.uniform(0.05, 0.7) for _ in range(300)]
+    u_shape = np.zeros((5, 7), bool)  # two arms that meet only at the bottom row
+    u_shape[:, 0] = u_shape[:, 6] = u_shape[4] = True
+    for grid in [*grids, u_shape, np.zeros((3, 3), bool), np.ones((4, 4), bool)]:
+        np.testing.assert_array_equal(
+            grid_components(grid), ndimage.label(grid, structure=eight)[0]
+        )
+    assert grid_components(u_shape).max() == 1
