@@ -5,7 +5,8 @@ An optional stage between the threshold filter and the planner. Each frame:
 1. every track predicts its centre at the frame's time from its last hit and
    its velocity (its last hit when the velocity is not known yet);
 2. detections are assigned to tracks by the Hungarian method
-   (:func:`scipy.optimize.linear_sum_assignment`) on the horizontal distance
+   (:func:`min_cost_assignment`, :func:`scipy.optimize.linear_sum_assignment`'s
+   problem, compiled here) on the horizontal distance
    between predicted and detected centres; a pair farther apart than
    ``gate_m`` is never assigned (gated pairs get a cost above any sum of
    valid ones, so the assignment has the most valid pairs and, among those,
@@ -40,9 +41,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from adathresh.types import Boxes3D, InputError, frozen_array
+from sim import compiled
 from sim.checks import Range, number, validate
 
 
@@ -294,10 +295,95 @@ def associate(predicted_xy: np.ndarray, detected_xy: np.ndarray, gate_m: float) 
     allowed = cost <= gate_m
     # above any sum of allowed costs: the fewest gated pairs first, then the least distance
     gated = gate_m * (min(cost.shape) + 1)
-    rows, cols = linear_sum_assignment(np.where(allowed, cost, gated))
+    rows, cols = min_cost_assignment(np.where(allowed, cost, gated))
     valid = allowed[rows, cols]
     owner[cols[valid]] = rows[valid]
     return owner
+
+
+def min_cost_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The assignment of rows to columns of least total cost, as ``linear_sum_assignment``.
+
+    Parameters
+    ----------
+    cost : ndarray, shape (R, C), finite
+
+    Returns
+    -------
+    rows, cols : ndarray of int64, shape (min(R, C),)
+        Assigned pairs, by increasing row.
+
+    Notes
+    -----
+    Compiled: the Hungarian method with row and column potentials in its
+    shortest-augmenting-path form (Kuhn-Munkres; O(R^2 C) for R <= C, the
+    matrix transposed otherwise), which spares a closed-loop process
+    importing :mod:`scipy.optimize` (0.3 s); without numba, scipy's solver
+    runs. Both return an optimal assignment, the same one where it is
+    unique (tests/sim/test_tracking.py).
+    """
+    if not compiled.enabled():
+        from scipy.optimize import linear_sum_assignment
+
+        return linear_sum_assignment(cost)
+    transposed = cost.shape[0] > cost.shape[1]
+    matrix = np.ascontiguousarray(cost.T if transposed else cost, dtype=np.float64)
+    col_of_row = np.empty(matrix.shape[0], np.int64)
+    _assignment_kernel(matrix, col_of_row)
+    rows = np.arange(matrix.shape[0])
+    if not transposed:
+        return rows, col_of_row
+    order = np.argsort(col_of_row)
+    return col_of_row[order], rows[order]
+
+
+def _assignment_kernel(cost, col_of_row):
+    """Fill ``col_of_row`` (R,) with an optimal assignment of the rows of ``cost`` (R <= C)."""
+    n_rows, n_cols = cost.shape
+    u = np.zeros(n_rows + 1)  # row potentials (1-based rows)
+    v = np.zeros(n_cols + 1)  # column potentials; column 0 is the augmenting path's root
+    row_of = np.zeros(n_cols + 1, np.int64)  # row (1-based) holding each column, 0: free
+    previous = np.zeros(n_cols + 1, np.int64)  # the path's previous column
+    slack = np.empty(n_cols + 1)
+    done = np.empty(n_cols + 1, np.bool_)
+    for row in range(1, n_rows + 1):
+        # grow a shortest augmenting path from the new row to a free column
+        row_of[0] = row
+        col = 0
+        slack[:] = np.inf
+        done[:] = False
+        while True:
+            done[col] = True
+            i = row_of[col]
+            delta, next_col = np.inf, 0
+            for j in range(1, n_cols + 1):
+                if not done[j]:
+                    reduced = cost[i - 1, j - 1] - u[i] - v[j]
+                    if reduced < slack[j]:
+                        slack[j] = reduced
+                        previous[j] = col
+                    if slack[j] < delta:
+                        delta, next_col = slack[j], j
+            for j in range(n_cols + 1):
+                if done[j]:
+                    u[row_of[j]] += delta
+                    v[j] -= delta
+                else:
+                    slack[j] -= delta
+            col = next_col
+            if row_of[col] == 0:
+                break
+        # flip the path: each column on it takes the row of the one before
+        while col != 0:
+            before = previous[col]
+            row_of[col] = row_of[before]
+            col = before
+    for j in range(1, n_cols + 1):
+        if row_of[j]:
+            col_of_row[row_of[j] - 1] = j - 1
+
+
+_assignment_kernel = compiled.jit(_assignment_kernel)
 
 
 def _shift_in(history: np.ndarray, rows: np.ndarray, newest) -> np.ndarray:

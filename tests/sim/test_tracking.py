@@ -189,3 +189,24 @@ def test_coasting_bridges_a_flicker_at_the_predicted_position():
     lone = [[[0.0, 0.0]], [], [], []]
     config = TrackerConfig(confirm_hits=2, confirm_window=3, coast_frames=2)
     assert not any(len(t.coasted) for t in run(lone, config))
+
+
+def test_min_cost_assignment_solves_scipys_problem():
+    pytest.importorskip("numba")
+    from scipy.optimize import linear_sum_assignment
+
+    from sim.tracking import min_cost_assignment
+
+    rng = np.random.default_rng(4)
+    for trial in range(600):
+        rows, cols = rng.integers(1, 12, 2)
+        cost = rng.random((rows, cols)) * 10
+        allowed = np.ones_like(cost, bool)
+        if trial % 2:  # gated as associate() gates: ties among the gated pairs
+            allowed = cost <= 3.0
+            cost = np.where(allowed, cost, 3.0 * (min(rows, cols) + 1))
+        got, want = min_cost_assignment(cost), linear_sum_assignment(cost)
+        assert len(got[0]) == min(rows, cols) and np.all(np.diff(got[0]) > 0)
+        assert cost[got].sum() == pytest.approx(cost[want].sum(), rel=1e-12)
+        pairs = [{(i, j) for i, j in zip(*a, strict=True) if allowed[i, j]} for a in (got, want)]
+        assert pairs[0] == pairs[1]  # the same valid pairs (the optimum is unique there)
