@@ -194,14 +194,14 @@ class SensorCalibration:
 
     def attenuated_intensity(self, intensity, loss) -> np.ndarray:
         """Intensity of returns whose power is multiplied by ``loss`` (floored values stay 0)."""
-        value = np.asarray(intensity, dtype=np.float32) * np.asarray(loss, dtype=np.float32) ** (
-            np.float32(self.intensity_exponent)
-        )
-        return self.report(value)
+        loss = np.asarray(loss, dtype=np.float32)
+        if self.intensity_exponent != 1.0:  # x ** 1 is x: skip the pass
+            loss = loss ** np.float32(self.intensity_exponent)
+        return self.report(np.asarray(intensity, dtype=np.float32) * loss)
 
     def report(self, value) -> np.ndarray:
         """An intensity as the sensor reports it: saturated at 1, 0 below the floor, in steps."""
-        value = np.minimum(value, np.float32(1.0)).astype(np.float32)
+        value = np.minimum(value, np.float32(1.0)).astype(np.float32, copy=False)
         if self.intensity_floor:
             value = np.where(value < np.float32(self.intensity_floor), np.float32(0.0), value)
         if self.intensity_step:

@@ -310,7 +310,7 @@ def transform(
         np.interp(r_end[near], table.hard_range_m, table.integral_s_m2) / table.plateau_s_m2
     ).astype(np.float32)
     u_cand = u[candidate]
-    wins = u_cand >= _no_fog_probability(q_median, contest[candidate], sigma)
+    wins = np.flatnonzero(u_cand >= _no_fog_probability(q_median, contest[candidate], sigma))
     fog_rays, fog_end, u_win = candidate[wins], r_end[wins], u_cand[wins]
     # The pulse's power given that fog won: the log-normal quantile of u.
     q_fog = q_median[wins] * np.exp(np.float32(sigma) * ndtri(u_win).astype(np.float32))
