@@ -756,7 +756,7 @@ def principal_extents(xy: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, n
     counts = np.diff(np.r_[starts, len(xy)])
     mean = np.add.reduceat(xy, starts, axis=0) / counts[:, None]
     group = np.repeat(np.arange(len(starts)), counts)
-    d = xy - mean[group]
+    d = xy - _rows(mean, group)
     cxx = np.add.reduceat(d[:, 0] ** 2, starts)
     cyy = np.add.reduceat(d[:, 1] ** 2, starts)
     cxy = np.add.reduceat(d[:, 0] * d[:, 1], starts)
@@ -904,9 +904,10 @@ class DensityDetector:
             & (height < cfg.cluster.max_height_m)
             & (rho <= cfg.cluster.max_range_m)
         )
-        label = self._cluster_labels(xyz[index, :2])
+        kept = _rows(xyz, index)
+        label = self._cluster_labels(kept[:, :2])
         boxes, features, member = self._fit(
-            xyz[index], height[index], points.intensity[index], label, origins, plane
+            kept, height[index], points.intensity[index], label, origins, plane
         )
         point_candidate = np.full(len(xyz), -1, np.int32)
         point_candidate[index] = member
@@ -927,7 +928,7 @@ class DensityDetector:
         if len(label) == 0:
             return label
         order, starts = _segments(label)
-        grouped = xy[order]
+        grouped = _rows(xy, order)
         longest, widest = self._class_sizes[:, 0].max(), self._class_sizes[:, 1].max()
         # Only components whose axis-aligned box could hold an oversized extent go on
         # (no extent exceeds the box's diagonal, and the short one its short side).
@@ -945,7 +946,8 @@ class DensityDetector:
         key = label.copy()
         bound = len(starts)  # the keys lie in [0, bound)
         if cut.any():
-            xc, yc = xy[cut, 0], xy[cut, 1]
+            cut_rows = np.flatnonzero(cut)
+            xc, yc = np.take(xy[:, 0], cut_rows), np.take(xy[:, 1], cut_rows)
             tx = np.floor(xc / cfg.cluster.tile_length_m).astype(np.int64)
             ty = np.floor(yc / cfg.cluster.tile_width_m).astype(np.int64)
             tx -= tx.min()
@@ -953,8 +955,8 @@ class DensityDetector:
             span_x, span_y = int(tx.max()) + 1, int(ty.max()) + 1
             # Each (component, tile) pair becomes a key beyond every component's label,
             # in the order of (label, tile x, tile y): the tiled components by their rank.
-            rank = (np.cumsum(tiled) - 1)[label[cut]]
-            key[cut] = bound + (rank * span_x + tx) * span_y + ty
+            rank = (np.cumsum(tiled) - 1)[label[cut_rows]]
+            key[cut_rows] = bound + (rank * span_x + tx) * span_y + ty
             bound += int(tiled.sum()) * span_x * span_y
         return np.where(linear[label], -1, _dense_ranks(key, bound))
 
@@ -969,7 +971,7 @@ class DensityDetector:
         sample, group = _group_sample(
             np.repeat(np.arange(len(which)), all_counts[which]), all_counts[which]
         )
-        pts = grouped[np.repeat(chosen, all_counts)][sample]
+        pts = _rows(grouped, np.flatnonzero(np.repeat(chosen, all_counts))[sample])
         counts = np.bincount(group, minlength=len(which))
         sub_starts = np.r_[0, np.cumsum(counts)[:-1]]
         along, extent = principal_extents(pts, sub_starts)  # extent: long, short side
@@ -991,7 +993,8 @@ class DensityDetector:
         """
         sample, _ = _group_sample(group, counts)
         sample_starts = np.searchsorted(sample, starts)
-        theta = fit_rectangles(xy[sample], sample_starts, self.config.box.angle_step_deg).theta
+        step = self.config.box.angle_step_deg
+        theta = fit_rectangles(_rows(xy, sample), sample_starts, step).theta
         c, s = np.cos(theta)[group], np.sin(theta)[group]
         u = c * xy[:, 0] + s * xy[:, 1]
         v = -s * xy[:, 0] + c * xy[:, 1]
@@ -1020,7 +1023,7 @@ class DensityDetector:
         group = np.repeat(np.arange(m), counts)
         starts = np.r_[0, np.cumsum(counts)[:-1]]
         member[sorted_idx] = group
-        p, h = xyz[sorted_idx], height[sorted_idx]
+        p, h = _rows(xyz, sorted_idx), height[sorted_idx]
 
         rect = self._rectangles(p[:, :2], group, starts, counts)
         centroid = np.add.reduceat(p[:, :2], starts, axis=0) / counts[:, None]
@@ -1070,14 +1073,15 @@ class DensityDetector:
 
         # Surface spread: median distance of the points to the box's nearest face, its
         # roof included (a sensor above a car, a bus's, sees its roof).
-        rel = p[:, :2] - centre[group, :2]
+        rel = p[:, :2] - _rows(centre[:, :2], group)
         u = rel[:, 0] * ch[group] + rel[:, 1] * sh[group]
         v = -rel[:, 0] * sh[group] + rel[:, 1] * ch[group]
         to_side = np.minimum(
             np.minimum(
-                np.abs(size[group, 0] / 2 - np.abs(u)), np.abs(size[group, 1] / 2 - np.abs(v))
+                np.abs(np.take(size[:, 0], group) / 2 - np.abs(u)),
+                np.abs(np.take(size[:, 1], group) / 2 - np.abs(v)),
             ),
-            np.abs(size[group, 2] - h),
+            np.abs(np.take(size[:, 2], group) - h),
         )
         sample, sample_group = _group_sample(group, counts)
         surface = _group_median(to_side[sample], sample_group, m)
@@ -1134,6 +1138,16 @@ def _dense_ranks(key: np.ndarray, bound: int) -> np.ndarray:
     present = np.zeros(bound, bool)
     present[key] = True
     return (np.cumsum(present) - 1)[key]
+
+
+def _rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``array[index]`` for a 2-D array: the same rows, by ``np.take``.
+
+    numpy's fancy indexing gathers rows of a narrow (n, 2) or (n, 3) array
+    3-13x slower than ``np.take`` along axis 0 (2.5 against 0.19 ms for
+    100,000 rows of two floats on the project's machine).
+    """
+    return np.take(array, index, axis=0)
 
 
 def _anchored_centre(lo, hi, size, sensor):
