@@ -78,20 +78,17 @@ def render_sweep(
         Raycasting backend (see :func:`sim.raycast.cast_sweep`).
     """
     cal = sensor.calibration
+    fast = backend != "numpy" and compiled.enabled()
     hits = sweep_hits(scene, sensor, sensor_to_world, backend)
-    r = hits.range_m.astype(np.float32)
-    power = (hits.signal / (hits.range_m * hits.range_m)).astype(np.float32)
-    margin = cal.realised_margin(cal.margin(power), rng.standard_normal(len(r), np.float32))
-    detected = np.flatnonzero(margin >= 1.0)
-    idx, r, power, margin = hits.ray[detected], r[detected], power[detected], margin[detected]
-    t = hits.tag[detected]
+    detect = _detected if fast else _detected_numpy
+    idx, r, power, margin, t = detect(hits, cal, rng.standard_normal(len(hits.ray), np.float32))
     if cal.range_noise_m:
         r = r + rng.standard_normal(len(r), np.float32) * np.float32(cal.range_noise_m)
     noise = rng.standard_normal(len(r), np.float32) if cal.intensity_sigma else None
     intensity = cal.intensity(power, r, noise)
     # The sensor reports only measured ranges within its limits.
     inside = (r >= cal.min_range_m) & (r <= cal.max_range_m)
-    fill = _image_arrays if backend != "numpy" and compiled.enabled() else _image_arrays_numpy
+    fill = _image_arrays if fast else _image_arrays_numpy
     arrays = fill(
         (sensor.n_beams, sensor.n_azimuth),
         idx,
@@ -120,6 +117,59 @@ def render_sweep(
         hits.hard_range_m,
         cal,
     )
+
+
+def _detected_numpy(hits: Hits, cal, normal: np.ndarray):
+    """The hits whose pulse is detected, with their float32 range, mean power and margin.
+
+    Parameters
+    ----------
+    hits : Hits
+    cal : SensorCalibration
+    normal : ndarray of float32, shape (k,)
+        One standard normal per hit (its pulse's power fluctuation).
+
+    Returns
+    -------
+    ray : ndarray of int64, shape (m,)
+    range_m, power, margin : ndarray of float32, shape (m,)
+        Range, mean power ``signal / R**2`` and realised margin (>= 1).
+    tag : ndarray of int32, shape (m,)
+    """
+    r = hits.range_m.astype(np.float32)
+    power = (hits.signal / (hits.range_m * hits.range_m)).astype(np.float32)
+    margin = cal.realised_margin(cal.margin(power), normal)
+    detected = np.flatnonzero(margin >= 1.0)
+    return hits.ray[detected], r[detected], power[detected], margin[detected], hits.tag[detected]
+
+
+def _detected_kernel(ray, range_m, signal, tag, gain, threshold, out_ray, out_range, out_power,
+                     out_margin, out_tag):  # fmt: skip
+    """:func:`_detected_numpy`'s float32 operations hit by hit; returns how many are detected."""
+    m = 0
+    for j in range(ray.shape[0]):
+        r = range_m[j]
+        power = np.float32(signal[j] / (r * r))
+        margin = np.float32(np.float32(power / threshold) * gain[j])
+        if margin >= 1.0:
+            out_ray[m], out_range[m], out_power[m] = ray[j], np.float32(r), power
+            out_margin[m], out_tag[m] = margin, tag[j]
+            m += 1
+    return m
+
+
+_detected_kernel = compiled.jit(_detected_kernel)
+
+
+def _detected(hits: Hits, cal, normal: np.ndarray):
+    """:func:`_detected_numpy` in one compiled pass after numpy's exp (the same floats)."""
+    gain = np.exp(np.float32(cal.detection_sigma) * normal)  # as cal.realised_margin
+    k = len(hits.ray)
+    out = (np.empty(k, np.int64), *(np.empty(k, np.float32) for _ in range(3)),
+           np.empty(k, np.int32))  # fmt: skip
+    m = _detected_kernel(hits.ray, hits.range_m, hits.signal, hits.tag, gain,
+                         np.float32(cal.threshold_power_m2), *out)  # fmt: skip
+    return tuple(a[:m] for a in out)
 
 
 # dtype and no-return value of each return array of a range image

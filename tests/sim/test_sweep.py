@@ -217,3 +217,22 @@ def test_compiled_merged_cloud_equals_the_merged_clouds_of_each_sweep():
         assert fast.columns()[name].dtype == column.dtype
         np.testing.assert_array_equal(fast.columns()[name], column, err_msg=name)
     assert merged_cloud([]).xyz_m.shape == (0, 3)
+
+
+def test_compiled_detection_of_hits_matches_its_numpy_twin():
+    pytest.importorskip("numba")
+    from sim.sweep import _detected, _detected_numpy
+
+    sensor = hdl32e()
+    cars = [VehicleBox(i + 1, 510.0 + 12 * i, -3.5 * (i % 3), 0.2 * i, 4.5, 1.8, 1.5, 0.1 + 0.1 * i)
+            for i in range(6)]  # fmt: skip
+    hits = sweep_hits(_scene(cars), sensor, level_pose(500.0, 0.0, 1.9, 0.0))
+    normal = np.random.default_rng(2).standard_normal(len(hits.ray), np.float32)
+    fast, slow = (
+        _detected(hits, sensor.calibration, normal),
+        _detected_numpy(hits, sensor.calibration, normal),
+    )
+    for a, b in zip(fast, slow, strict=True):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    assert 0 < len(fast[0]) < len(hits.ray)  # some pulses are missed, most detected
