@@ -13,6 +13,12 @@ when the realised power reaches the detection threshold, so dark, far and
 grazing surfaces thin out gradually; the intensity follows the sensor's
 response to the mean power, with its measurement noise; the range gets
 Gaussian noise of the sensor's accuracy.
+
+The passes over the rays (shading, detection, the range image's arrays, the
+merged cloud) are compiled (:mod:`sim.compiled`); each has a numpy twin that
+gives the same arrays bit for bit and runs without numba or with the
+``numpy`` backend. The random numbers and the transcendental functions come
+from numpy either way.
 """
 
 from __future__ import annotations
