@@ -612,13 +612,34 @@ def _segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         span = int(labels.max()) - low + 1
         if span <= 4 * len(labels) + 1024:
             counts = np.bincount(labels - low, minlength=span)
-            offsets = np.r_[0, np.cumsum(counts)[:-1]]
+            offsets = _group_starts(counts)
             order = np.empty(len(labels), np.int64)
             _counting_order_kernel(labels, low, offsets.copy(), order)
             return order, offsets[counts > 0]
     order = np.argsort(labels, kind="stable")
     sorted_labels = labels[order]
     return order, np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+
+
+def _group_starts(counts: np.ndarray) -> np.ndarray:
+    """Index of each group's first element in grouped order, from the group sizes.
+
+    ``np.r_[0, np.cumsum(counts)[:-1]]`` for one or more groups, without
+    ``np.r_`` (~15 us a call here; the detector makes a dozen a frame).
+    """
+    return np.cumsum(counts) - counts
+
+
+def _group_counts(starts: np.ndarray, n: int) -> np.ndarray:
+    """Group sizes from each group's first index and the number of elements.
+
+    ``np.diff(np.r_[starts, n])``, as int64, without ``np.r_``.
+    """
+    counts = np.empty(len(starts), np.int64)
+    if len(starts):
+        counts[:-1] = starts[1:] - starts[:-1]
+        counts[-1] = n - starts[-1]
+    return counts
 
 
 def _counting_order_kernel(labels, low, next_slot, order):
@@ -667,7 +688,7 @@ def fit_rectangles_numpy(xy: np.ndarray, starts: np.ndarray, step_deg: float) ->
     step_deg : float
     """
     angles = _closeness_angles(step_deg)
-    counts = np.diff(np.r_[starts, len(xy)])
+    counts = _group_counts(starts, len(xy))
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
     x, y = xy[:, 0][None, :], xy[:, 1][None, :]
     u = c * x + s * y
@@ -753,7 +774,7 @@ def principal_extents(xy: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, n
     extent : ndarray, shape (m, 2)
         Along and across that direction, metres.
     """
-    counts = np.diff(np.r_[starts, len(xy)])
+    counts = _group_counts(starts, len(xy))
     mean = np.add.reduceat(xy, starts, axis=0) / counts[:, None]
     group = np.repeat(np.arange(len(starts)), counts)
     d = xy - _rows(mean, group)
@@ -963,7 +984,7 @@ class DensityDetector:
     def _oversized(self, grouped, starts, which) -> tuple[np.ndarray, np.ndarray]:
         """For the components ``which``, whether they are oversized and whether linear."""
         cfg = self.config
-        all_counts = np.diff(np.r_[starts, len(grouped)])
+        all_counts = _group_counts(starts, len(grouped))
         chosen = np.zeros(len(starts), bool)
         chosen[which] = True
         # At most about SAMPLE_POINTS evenly strided points of each (extents, axes and
@@ -973,7 +994,7 @@ class DensityDetector:
         )
         pts = _rows(grouped, np.flatnonzero(np.repeat(chosen, all_counts))[sample])
         counts = np.bincount(group, minlength=len(which))
-        sub_starts = np.r_[0, np.cumsum(counts)[:-1]]
+        sub_starts = _group_starts(counts)
         along, extent = principal_extents(pts, sub_starts)  # extent: long, short side
         longest, widest = self._class_sizes[:, 0].max(), self._class_sizes[:, 1].max()
         oversized = (extent[:, 0] > 1.15 * longest) | (extent[:, 1] > 1.5 * widest)
@@ -1011,7 +1032,7 @@ class DensityDetector:
         if len(xyz) == 0:
             return Boxes3D.empty(), np.zeros((0, len(FEATURES))), member
         order, starts = _segments(label)
-        counts = np.diff(np.r_[starts, len(order)])
+        counts = _group_counts(starts, len(order))
         big = (counts >= cfg.cluster.min_points) & (label[order[starts]] >= 0)
         # Only candidates with enough points go on, renumbered 0..m-1 in label order.
         take = np.repeat(big, counts)
@@ -1021,7 +1042,7 @@ class DensityDetector:
         if m == 0:
             return Boxes3D.empty(), np.zeros((0, len(FEATURES))), member
         group = np.repeat(np.arange(m), counts)
-        starts = np.r_[0, np.cumsum(counts)[:-1]]
+        starts = _group_starts(counts)
         member[sorted_idx] = group
         p, h = _rows(xyz, sorted_idx), height[sorted_idx]
 
@@ -1181,7 +1202,7 @@ def _group_sample(group: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np
         index = np.empty(len(group), np.int64)
         index = index[: _strided_kernel(np.asarray(counts, np.int64), stride, index)]
         return index, group[index]
-    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    starts = _group_starts(counts)
     rank = np.arange(len(group)) - starts[group]
     index = np.flatnonzero(rank % stride[group] == 0)
     return index, group[index]
@@ -1206,7 +1227,7 @@ def _group_median(values: np.ndarray, group: np.ndarray, m: int) -> np.ndarray:
     order = np.lexsort((values, group))
     v, g = values[order], group[order]
     counts = np.bincount(g, minlength=m)
-    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    starts = _group_starts(counts)
     lo = starts + (counts - 1) // 2
     hi = starts + counts // 2
     return 0.5 * (v[lo] + v[hi])
