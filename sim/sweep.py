@@ -223,12 +223,7 @@ def _image_arrays_kernel(
     ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id,
     out_range, out_intensity, out_source, out_object_id, out_margin,
 ):  # fmt: skip
-    """Fill the flat (B*A,) return arrays of :func:`_image_arrays_numpy` in one pass."""
-    out_range[:] = np.inf
-    out_intensity[:] = 0.0
-    out_source[:] = 0
-    out_object_id[:] = -1
-    out_margin[:] = 0.0
+    """Write the reported returns into the flat (B*A,) arrays (filled with no-return values)."""
     for j in range(ray.shape[0]):
         if inside[j]:
             k = ray[j]
@@ -243,8 +238,8 @@ _image_arrays_kernel = compiled.jit(_image_arrays_kernel)
 
 
 def _image_arrays(shape, ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id):
-    """:func:`_image_arrays_numpy` in one compiled pass (the same arrays, bit for bit)."""
-    out = tuple(np.empty(shape, dtype) for dtype, _ in _IMAGE_ARRAYS)
+    """:func:`_image_arrays_numpy` with one compiled scatter (the same arrays, bit for bit)."""
+    out = tuple(np.full(shape, fill, dtype) for dtype, fill in _IMAGE_ARRAYS)
     _image_arrays_kernel(ray, inside, range_m, intensity, margin, tag, tag_source, tag_object_id,
                          *(array.reshape(-1) for array in out))  # fmt: skip
     return out
