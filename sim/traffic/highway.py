@@ -26,8 +26,9 @@ all-pairs collision loop, a fifth in ``get_closest_lane_index``):
   vehicles themselves, not across the seam: a difference that lives at the
   window's edge, beyond what the sensors see.)
 * highway-env's drivers and lane keeping clip Python floats with
-  ``np.clip`` about 170 times per step on a busy road (4 us each on a quiet
-  machine, a third of what the vehicles' own code costs): the modules that
+  ``np.clip`` about 170 times per step on a busy road (10 us each on the
+  loaded host where it was measured; skipping numpy's dispatch took a busy
+  step from 6.8 to 4.8 ms there): the modules that
   do get a copy of the numpy namespace whose ``clip`` takes finite float
   scalars in plain comparisons, with numpy's result to the bit, signed
   zeros included (:func:`fast_scalar_clip`; anything else goes to
@@ -126,10 +127,14 @@ def fast_scalar_clip(enabled: bool = True) -> None:
     """Give highway-env's clipping modules the fast scalar ``clip`` (or numpy's own back).
 
     The results are numpy's to the bit (``tests/sim/test_traffic_road.py``
-    runs traffic both ways); only the time changes (4 us against 0.2 us per
-    call on a quiet machine).
+    runs traffic both ways); only the time changes (10 us against 0.6 us per
+    call on the loaded host where it was measured).
     """
-    hw = highway_env_modules()
+    _install_clip(highway_env_modules(), enabled)
+
+
+def _install_clip(hw: SimpleNamespace, enabled: bool) -> None:
+    """Point the ``np`` of highway-env's clipping modules at the fast clip or at numpy."""
     for name in _CLIPPING_MODULES:
         getattr(hw, name).np = _NUMPY_WITH_SCALAR_CLIP if enabled else np
 
@@ -151,8 +156,7 @@ def highway_env_modules() -> SimpleNamespace:
     names = ("utils", "road.lane", "road.road", "vehicle.kinematics", "vehicle.controller")
     modules = {n: importlib.import_module(f"highway_env.{n}") for n in (*names, "vehicle.behavior")}
     hw = SimpleNamespace(**{n.rsplit(".", 1)[-1]: m for n, m in modules.items()})
-    for name in _CLIPPING_MODULES:
-        getattr(hw, name).np = _NUMPY_WITH_SCALAR_CLIP
+    _install_clip(hw, True)
     return hw
 
 
