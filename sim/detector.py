@@ -521,6 +521,10 @@ def cluster_cells(xy: np.ndarray, cell_m: float) -> np.ndarray:
     """
     if len(xy) == 0:
         return np.zeros(0, np.int64)
+    if compiled.enabled():
+        labels = np.empty(len(xy), np.int64)
+        _cell_labels_kernel(np.asarray(xy, np.float64), float(cell_m), labels)
+        return labels
     cx = np.floor(xy[:, 0] / cell_m).astype(np.intp)
     cy = np.floor(xy[:, 1] / cell_m).astype(np.intp)
     cx -= cx.min()
@@ -601,6 +605,31 @@ def _components_kernel(grid, labels, parent, final):
 _components_kernel = compiled.jit(_components_kernel)
 
 
+def _cell_labels_kernel(xy, cell_m, out):
+    """:func:`cluster_cells` in one pass: cells, grid, components, each point's label."""
+    n = xy.shape[0]
+    cx, cy = np.empty(n, np.int64), np.empty(n, np.int64)
+    for i in range(n):
+        cx[i] = np.int64(np.floor(xy[i, 0] / cell_m))
+        cy[i] = np.int64(np.floor(xy[i, 1] / cell_m))
+    x0, y0 = cx.min(), cy.min()
+    grid = np.zeros((cx.max() - x0 + 1, cy.max() - y0 + 1), np.bool_)
+    cells = 0
+    for i in range(n):
+        cx[i] -= x0
+        cy[i] -= y0
+        if not grid[cx[i], cy[i]]:
+            grid[cx[i], cy[i]] = True
+            cells += 1
+    labels = np.zeros(grid.shape, np.int32)
+    _components_kernel(grid, labels, np.empty(cells + 1, np.int64), np.empty(cells + 1, np.int64))
+    for i in range(n):
+        out[i] = labels[cx[i], cy[i]] - 1
+
+
+_cell_labels_kernel = compiled.jit(_cell_labels_kernel)
+
+
 def _segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """An order that groups equal labels (in increasing label order), and each group's start.
 
@@ -611,11 +640,9 @@ def _segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         low = int(labels.min())
         span = int(labels.max()) - low + 1
         if span <= 4 * len(labels) + 1024:
-            counts = np.bincount(labels - low, minlength=span)
-            offsets = _group_starts(counts)
             order = np.empty(len(labels), np.int64)
-            _counting_order_kernel(labels, low, offsets.copy(), order)
-            return order, offsets[counts > 0]
+            starts = np.empty(min(span, len(labels)), np.int64)
+            return order, starts[: _counting_sort_kernel(labels, low, span, order, starts)]
     order = np.argsort(labels, kind="stable")
     sorted_labels = labels[order]
     return order, np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
@@ -642,15 +669,30 @@ def _group_counts(starts: np.ndarray, n: int) -> np.ndarray:
     return counts
 
 
-def _counting_order_kernel(labels, low, next_slot, order):
-    """Place each index at its label's next slot (``next_slot``: each label's first)."""
+def _counting_sort_kernel(labels, low, span, order, starts):
+    """Stable counting sort of ``labels`` (in [low, low + span)) into ``order``.
+
+    Writes each non-empty group's start into ``starts`` and returns how many there are.
+    """
+    next_slot = np.zeros(span, np.int64)
+    for i in range(labels.shape[0]):
+        next_slot[labels[i] - low] += 1
+    total, groups = 0, 0
+    for k in range(span):
+        count = next_slot[k]
+        if count:
+            starts[groups] = total
+            groups += 1
+        next_slot[k] = total
+        total += count
     for i in range(labels.shape[0]):
         k = labels[i] - low
         order[next_slot[k]] = i
         next_slot[k] += 1
+    return groups
 
 
-_counting_order_kernel = compiled.jit(_counting_order_kernel)
+_counting_sort_kernel = compiled.jit(_counting_sort_kernel)
 
 
 @dataclass(frozen=True)
@@ -962,23 +1004,9 @@ class DensityDetector:
         if maybe.any():
             big = np.flatnonzero(maybe)
             oversized[big], linear[big] = self._oversized(grouped, starts, big)
-        tiled = oversized & ~linear
-        cut = tiled[label]
-        key = label.copy()
-        bound = len(starts)  # the keys lie in [0, bound)
-        if cut.any():
-            cut_rows = np.flatnonzero(cut)
-            xc, yc = np.take(xy[:, 0], cut_rows), np.take(xy[:, 1], cut_rows)
-            tx = np.floor(xc / cfg.cluster.tile_length_m).astype(np.int64)
-            ty = np.floor(yc / cfg.cluster.tile_width_m).astype(np.int64)
-            tx -= tx.min()
-            ty -= ty.min()
-            span_x, span_y = int(tx.max()) + 1, int(ty.max()) + 1
-            # Each (component, tile) pair becomes a key beyond every component's label,
-            # in the order of (label, tile x, tile y): the tiled components by their rank.
-            rank = (np.cumsum(tiled) - 1)[label[cut_rows]]
-            key[cut_rows] = bound + (rank * span_x + tx) * span_y + ty
-            bound += int(tiled.sum()) * span_x * span_y
+        key, bound = tile_keys(
+            xy, label, oversized & ~linear, cfg.cluster.tile_length_m, cfg.cluster.tile_width_m
+        )
         return np.where(linear[label], -1, _dense_ranks(key, bound))
 
     def _oversized(self, grouped, starts, which) -> tuple[np.ndarray, np.ndarray]:
@@ -1016,14 +1044,7 @@ class DensityDetector:
         sample_starts = np.searchsorted(sample, starts)
         step = self.config.box.angle_step_deg
         theta = fit_rectangles(_rows(xy, sample), sample_starts, step).theta
-        c, s = np.cos(theta)[group], np.sin(theta)[group]
-        u = c * xy[:, 0] + s * xy[:, 1]
-        v = -s * xy[:, 0] + c * xy[:, 1]
-        return _Rectangles(
-            theta,
-            np.column_stack([np.minimum.reduceat(u, starts), np.minimum.reduceat(v, starts)]),
-            np.column_stack([np.maximum.reduceat(u, starts), np.maximum.reduceat(v, starts)]),
-        )
+        return _Rectangles(theta, *group_extents(xy, group, starts, theta))
 
     def _fit(self, xyz, height, intensity, label, origins, plane):
         """Boxes (m), features (m, F) and each point's candidate (n,) for the labelled points."""
@@ -1031,17 +1052,11 @@ class DensityDetector:
         member = np.full(len(xyz), -1, np.int32)
         if len(xyz) == 0:
             return Boxes3D.empty(), np.zeros((0, len(FEATURES))), member
-        order, starts = _segments(label)
-        counts = _group_counts(starts, len(order))
-        big = (counts >= cfg.cluster.min_points) & (label[order[starts]] >= 0)
         # Only candidates with enough points go on, renumbered 0..m-1 in label order.
-        take = np.repeat(big, counts)
-        sorted_idx = order[take]
-        counts = counts[big]
+        sorted_idx, group, counts = _candidate_groups(label, cfg.cluster.min_points)
         m = len(counts)
         if m == 0:
             return Boxes3D.empty(), np.zeros((0, len(FEATURES))), member
-        group = np.repeat(np.arange(m), counts)
         starts = _group_starts(counts)
         member[sorted_idx] = group
         p, h = _rows(xyz, sorted_idx), height[sorted_idx]
@@ -1094,18 +1109,7 @@ class DensityDetector:
 
         # Surface spread: median distance of the points to the box's nearest face, its
         # roof included (a sensor above a car, a bus's, sees its roof).
-        rel = p[:, :2] - _rows(centre[:, :2], group)
-        u = rel[:, 0] * ch[group] + rel[:, 1] * sh[group]
-        v = -rel[:, 0] * sh[group] + rel[:, 1] * ch[group]
-        to_side = np.minimum(
-            np.minimum(
-                np.abs(np.take(size[:, 0], group) / 2 - np.abs(u)),
-                np.abs(np.take(size[:, 1], group) / 2 - np.abs(v)),
-            ),
-            np.abs(np.take(size[:, 2], group) - h),
-        )
-        sample, sample_group = _group_sample(group, counts)
-        surface = _group_median(to_side[sample], sample_group, m)
+        surface = surface_spread(p, h, group, counts, centre, ch, sh, size)
 
         # Facing: how squarely a lone visible face meets the line of sight (1: head-on,
         # 0: edge-on, as a guardrail far ahead); two visible faces make a solid: 1.
@@ -1147,6 +1151,244 @@ class DensityDetector:
         return Boxes3D(centre, size, _wrap(heading), self._class_names[cls]), features, member
 
 
+def tile_keys(xy, label, tiled, tile_length_m, tile_width_m) -> tuple[np.ndarray, int]:
+    """Each point's cluster key: its component's label, or its (component, tile) pair.
+
+    The points of the ``tiled`` components are cut into tiles of
+    ``tile_length_m`` x ``tile_width_m`` on a grid anchored at their lowest
+    corner; each (component, tile) pair becomes a key beyond every
+    component's label, in the order of (label, tile x, tile y).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (n, 2)
+    label : ndarray of int64, shape (n,)
+        Component of each point, in [0, m).
+    tiled : ndarray of bool, shape (m,)
+    tile_length_m, tile_width_m : float
+
+    Returns
+    -------
+    key : ndarray of int64, shape (n,)
+    bound : int
+        The keys lie in [0, bound).
+    """
+    if compiled.enabled() and len(label):
+        key = np.empty(len(label), np.int64)
+        bound = _tile_keys_kernel(
+            np.asarray(xy, np.float64), label, tiled, float(tile_length_m), float(tile_width_m), key
+        )
+        return key, int(bound)
+    cut = tiled[label]
+    key = label.copy()
+    bound = len(tiled)
+    if cut.any():
+        cut_rows = np.flatnonzero(cut)
+        xc, yc = np.take(xy[:, 0], cut_rows), np.take(xy[:, 1], cut_rows)
+        tx = np.floor(xc / tile_length_m).astype(np.int64)
+        ty = np.floor(yc / tile_width_m).astype(np.int64)
+        tx -= tx.min()
+        ty -= ty.min()
+        span_x, span_y = int(tx.max()) + 1, int(ty.max()) + 1
+        rank = (np.cumsum(tiled) - 1)[label[cut_rows]]  # the tiled components by their rank
+        key[cut_rows] = bound + (rank * span_x + tx) * span_y + ty
+        bound += int(tiled.sum()) * span_x * span_y
+    return key, bound
+
+
+def _tile_keys_kernel(xy, label, tiled, tile_length_m, tile_width_m, key):
+    """:func:`tile_keys` in three passes; writes ``key`` and returns the bound."""
+    m = tiled.shape[0]
+    rank = np.empty(m, np.int64)
+    ranked = 0
+    for g in range(m):
+        rank[g] = ranked
+        if tiled[g]:
+            ranked += 1
+    n = label.shape[0]
+    tx, ty = np.empty(n, np.int64), np.empty(n, np.int64)
+    x0, y0, x1, y1 = np.iinfo(np.int64).max, np.iinfo(np.int64).max, 0, 0
+    for i in range(n):
+        key[i] = label[i]
+        if tiled[label[i]]:
+            tx[i] = np.int64(np.floor(xy[i, 0] / tile_length_m))
+            ty[i] = np.int64(np.floor(xy[i, 1] / tile_width_m))
+            if x0 > x1:  # the first tiled point
+                x0, x1, y0, y1 = tx[i], tx[i], ty[i], ty[i]
+            x0, x1 = min(x0, tx[i]), max(x1, tx[i])
+            y0, y1 = min(y0, ty[i]), max(y1, ty[i])
+    if ranked == 0:
+        return m
+    span_x, span_y = x1 - x0 + 1, y1 - y0 + 1
+    for i in range(n):
+        if tiled[label[i]]:
+            key[i] = m + (rank[label[i]] * span_x + tx[i] - x0) * span_y + ty[i] - y0
+    return m + ranked * span_x * span_y
+
+
+_tile_keys_kernel = compiled.jit(_tile_keys_kernel)
+
+
+def _candidate_groups(label: np.ndarray, min_points: int):
+    """The points of the labelled groups (label >= 0) with at least ``min_points``, grouped.
+
+    Returns
+    -------
+    index : ndarray of int64, shape (k,)
+        The points, grouped in increasing label order (stably within a group).
+    group : ndarray of int64, shape (k,)
+        Each one's group, renumbered 0..m-1.
+    counts : ndarray of int64, shape (m,)
+        Points per group.
+    """
+    order, starts = _segments(label)
+    if compiled.enabled() and len(order):
+        index, group = np.empty(len(order), np.int64), np.empty(len(order), np.int64)
+        counts = np.empty(len(starts), np.int64)
+        k, m = _candidate_groups_kernel(label, order, starts, min_points, index, group, counts)
+        return index[:k], group[:k], counts[:m]
+    counts = _group_counts(starts, len(order))
+    big = (counts >= min_points) & (label[order[starts]] >= 0)
+    index = order[np.repeat(big, counts)]
+    counts = counts[big]
+    return index, np.repeat(np.arange(len(counts)), counts), counts
+
+
+def _candidate_groups_kernel(label, order, starts, min_points, index, group, counts):
+    """:func:`_candidate_groups`' selection in one pass; returns (points, groups) written."""
+    k, m = 0, 0
+    for g in range(starts.shape[0]):
+        a = starts[g]
+        b = starts[g + 1] if g + 1 < starts.shape[0] else order.shape[0]
+        if b - a < min_points or label[order[a]] < 0:
+            continue
+        for i in range(a, b):
+            index[k] = order[i]
+            group[k] = m
+            k += 1
+        counts[m] = b - a
+        m += 1
+    return k, m
+
+
+_candidate_groups_kernel = compiled.jit(_candidate_groups_kernel)
+
+
+def group_extents(
+    xy: np.ndarray, group: np.ndarray, starts: np.ndarray, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per group, the span of its points along ``theta`` and ``theta`` + 90 deg.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (n, 2)
+        Points, grouped.
+    group : ndarray of int, shape (n,)
+    starts : ndarray of int, shape (m,)
+    theta : ndarray, shape (m,)
+        Radians.
+
+    Returns
+    -------
+    lo, hi : ndarray, shape (m, 2)
+        Minimum and maximum of ``u = x cos + y sin`` and ``v = -x sin + y cos``.
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    if compiled.enabled() and len(xy):
+        lo, hi = np.empty((len(starts), 2)), np.empty((len(starts), 2))
+        _extents_kernel(np.asarray(xy, np.float64), starts, c, s, lo, hi)
+        return lo, hi
+    c, s = c[group], s[group]
+    u = c * xy[:, 0] + s * xy[:, 1]
+    v = -s * xy[:, 0] + c * xy[:, 1]
+    return (
+        np.column_stack([np.minimum.reduceat(u, starts), np.minimum.reduceat(v, starts)]),
+        np.column_stack([np.maximum.reduceat(u, starts), np.maximum.reduceat(v, starts)]),
+    )
+
+
+def _extents_kernel(xy, starts, cos_t, sin_t, lo, hi):
+    for g in range(starts.shape[0]):
+        a = starts[g]
+        b = starts[g + 1] if g + 1 < starts.shape[0] else xy.shape[0]
+        c, s = cos_t[g], sin_t[g]
+        umin, umax, vmin, vmax = np.inf, -np.inf, np.inf, -np.inf
+        for i in range(a, b):
+            u = c * xy[i, 0] + s * xy[i, 1]
+            v = -s * xy[i, 0] + c * xy[i, 1]
+            umin, umax = min(umin, u), max(umax, u)
+            vmin, vmax = min(vmin, v), max(vmax, v)
+        lo[g, 0], lo[g, 1], hi[g, 0], hi[g, 1] = umin, vmin, umax, vmax
+
+
+_extents_kernel = compiled.jit(_extents_kernel)
+
+
+def surface_spread(xyz, height, group, counts, centre, cos_h, sin_h, size) -> np.ndarray:
+    """Per box, the median distance of its points to the nearest face, roof included.
+
+    The median over at most about :data:`SAMPLE_POINTS` evenly strided points
+    of each group (:func:`_group_sample`).
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (n, 3)
+        Points, grouped.
+    height : ndarray, shape (n,)
+        Their heights above the ground plane, metres.
+    group : ndarray of int, shape (n,)
+    counts : ndarray of int, shape (m,)
+    centre : ndarray, shape (m, 3)
+    cos_h, sin_h : ndarray, shape (m,)
+        Cosine and sine of each box's heading.
+    size : ndarray, shape (m, 3)
+        Length, width, height, metres.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    if compiled.enabled() and len(xyz):
+        out = np.empty(len(counts))
+        stride = np.maximum(1, -(-counts // SAMPLE_POINTS))
+        _surface_kernel(xyz, height, counts, stride, centre, cos_h, sin_h, size, out)
+        return out
+    rel = xyz[:, :2] - _rows(centre[:, :2], group)
+    u = rel[:, 0] * cos_h[group] + rel[:, 1] * sin_h[group]
+    v = -rel[:, 0] * sin_h[group] + rel[:, 1] * cos_h[group]
+    to_side = np.minimum(
+        np.minimum(
+            np.abs(np.take(size[:, 0], group) / 2 - np.abs(u)),
+            np.abs(np.take(size[:, 1], group) / 2 - np.abs(v)),
+        ),
+        np.abs(np.take(size[:, 2], group) - height),
+    )
+    sample, sample_group = _group_sample(group, counts)
+    return _group_median(to_side[sample], sample_group, len(counts))
+
+
+def _surface_kernel(xyz, height, counts, stride, centre, cos_h, sin_h, size, out):
+    start = 0
+    buffer = np.empty(SAMPLE_POINTS + 1, np.float64)
+    for g in range(counts.shape[0]):
+        c, s = cos_h[g], sin_h[g]
+        k = 0
+        for i in range(start, start + counts[g], stride[g]):
+            rx, ry = xyz[i, 0] - centre[g, 0], xyz[i, 1] - centre[g, 1]
+            u = rx * c + ry * s
+            v = -rx * s + ry * c
+            du = abs(size[g, 0] / 2 - abs(u))
+            dv = abs(size[g, 1] / 2 - abs(v))
+            buffer[k] = min(min(du, dv), abs(size[g, 2] - height[i]))
+            k += 1
+        ordered = np.sort(buffer[:k])
+        out[g] = 0.5 * (ordered[(k - 1) // 2] + ordered[k // 2])
+        start += counts[g]
+
+
+_surface_kernel = compiled.jit(_surface_kernel)
+
+
 def _dense_ranks(key: np.ndarray, bound: int) -> np.ndarray:
     """``np.unique(key, return_inverse=True)[1]`` for integer keys in [0, bound).
 
@@ -1156,9 +1398,29 @@ def _dense_ranks(key: np.ndarray, bound: int) -> np.ndarray:
     """
     if bound > 4 * len(key) + 65_536:
         return np.unique(key, return_inverse=True)[1].reshape(-1)
+    if compiled.enabled():
+        ranks = np.empty(len(key), np.int64)
+        _dense_ranks_kernel(key, bound, ranks)
+        return ranks
     present = np.zeros(bound, bool)
     present[key] = True
     return (np.cumsum(present) - 1)[key]
+
+
+def _dense_ranks_kernel(key, bound, out):
+    rank = np.zeros(bound, np.int64)
+    for i in range(key.shape[0]):
+        rank[key[i]] = 1
+    distinct = 0
+    for k in range(bound):
+        present = rank[k]
+        rank[k] = distinct
+        distinct += present
+    for i in range(key.shape[0]):
+        out[i] = rank[key[i]]
+
+
+_dense_ranks_kernel = compiled.jit(_dense_ranks_kernel)
 
 
 def _rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:

@@ -358,6 +358,52 @@ def test_detector_helpers_equal_their_numpy_forms(monkeypatch):
         )
 
 
+def test_compiled_grouping_and_box_kernels_equal_their_numpy_forms(monkeypatch):
+    """Cells, candidate groups, tile keys, dense ranks, extents and surface spreads, exactly."""
+    pytest.importorskip("numba")
+    from sim import compiled
+    from sim.detector import (
+        _candidate_groups,
+        _dense_ranks,
+        cluster_cells,
+        group_extents,
+        surface_spread,
+        tile_keys,
+    )
+
+    rng = np.random.default_rng(21)
+    xy = np.vstack([rng.normal(c, 1.5, (400, 2)) for c in rng.uniform(-60, 60, (12, 2))])
+    label = cluster_cells(xy, 0.4)
+    tiled = rng.random(label.max() + 1) < 0.4
+    counts = rng.integers(1, 700, 25)
+    group = np.repeat(np.arange(25), counts)
+    starts = np.cumsum(counts) - counts
+    xyz = rng.uniform(-40, 40, (len(group), 3))
+    height = rng.uniform(0, 3, len(group))
+    theta = rng.uniform(-np.pi, np.pi, 25)
+    centre, size = rng.uniform(-40, 40, (25, 3)), rng.uniform(0.5, 12, (25, 3))
+    grouping = rng.integers(-1, 60, 3000)
+
+    def run():
+        key, bound = tile_keys(xy, label, tiled, 4.5, 2.0)
+        return [
+            cluster_cells(xy, 0.4),
+            *_candidate_groups(grouping, 5),
+            key,
+            np.array([bound]),
+            _dense_ranks(key, bound),
+            _dense_ranks(grouping + 1, 61),
+            *group_extents(xyz[:, :2], group, starts, theta),
+            surface_spread(xyz, height, group, counts, centre, np.cos(theta), np.sin(theta), size),
+        ]
+
+    fast = run()
+    monkeypatch.setattr(compiled, "numba", None)
+    for a, b in zip(fast, run(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert fast[5][0] > label.max() + 1  # some components were tiled
+
+
 def test_grid_components_number_as_scipy_ndimage_does():
     pytest.importorskip("numba")
     from scipy import ndimage
