@@ -21,6 +21,7 @@ import numpy as np
 from scipy.special import lambertw, ndtr
 
 from adathresh.types import InputError, frozen_array
+from sim import compiled
 
 
 class Source(IntEnum):
@@ -250,6 +251,50 @@ def _source_array(value, name, shape):
     return arr
 
 
+_PIXEL_ERRORS = {
+    1: "range_m: must be > 0 or inf (no NaN)",
+    2: "intensity: contains NaN or infinity",
+    3: "intensity: must lie in [0, 1]",
+    5: "azimuth_deg: contains NaN or infinity",
+    6: "range_m: finite exactly where source is not NONE",
+    7: "margin: contains NaN or infinity",
+    8: "margin: every return needs a detection margin >= 1",
+    9: "hard_range_m: must be >= 0 or inf (no NaN)",
+}
+"""A range image's per-pixel checks, by the code :func:`_pixel_violation` returns (4: source)."""
+
+
+def _pixel_violation(range_m, intensity, source, margin, hard_range_m, azimuth_deg, max_source):
+    """The first of a range image's per-pixel checks that some pixel fails, 0 for none.
+
+    In the order :meth:`RangeImage._check_numpy` makes them (the codes of
+    :data:`_PIXEL_ERRORS`; 4: an unknown source code), over flat arrays.
+    """
+    bad_range = bad_intensity = out_of_unit = bad_source = bad_azimuth = False
+    mismatch = bad_margin = low_margin = bad_hard = False
+    for i in range(range_m.shape[0]):
+        r, value, m = range_m[i], intensity[i], margin[i]
+        has_return = source[i] != 0
+        bad_range |= not r > 0
+        bad_intensity |= not np.isfinite(value)
+        out_of_unit |= (value < 0) | (value > 1)
+        bad_source |= source[i] > max_source
+        bad_azimuth |= not np.isfinite(azimuth_deg[i])
+        mismatch |= has_return != np.isfinite(r)
+        bad_margin |= not np.isfinite(m)
+        low_margin |= has_return & (m < 1.0)
+        bad_hard |= not hard_range_m[i] >= 0
+    failed = (bad_range, bad_intensity, out_of_unit, bad_source, bad_azimuth, mismatch,
+              bad_margin, low_margin, bad_hard)  # fmt: skip
+    for code in range(9):
+        if failed[code]:
+            return code + 1
+    return 0
+
+
+_pixel_violation = compiled.jit(_pixel_violation)
+
+
 # Ray directions per sensor (see RangeImage.directions), keyed by the azimuth array's id
 # and the frame they are in.
 _DIRECTIONS: dict = {}
@@ -310,16 +355,75 @@ class RangeImage:
     calibration: SensorCalibration = field(default_factory=SensorCalibration)
 
     def __post_init__(self):
+        if (
+            compiled.enabled()
+            and self.margin is not None
+            and self.hard_range_m is not None
+            and isinstance(self.calibration, SensorCalibration)
+        ):
+            self._check_compiled()
+        else:
+            self._check_numpy()
+
+    def _check_numpy(self):
         rng = frozen_array(self.range_m, "range_m", np.float32, (None, None), finite=False)
         if not (rng > 0).all():  # NaN fails the comparison too
-            raise InputError("range_m: must be > 0 or inf (no NaN)")
+            raise InputError(_PIXEL_ERRORS[1])
         shape = rng.shape
         intensity = frozen_array(self.intensity, "intensity", np.float32, shape)
         if intensity.size and (intensity.min() < 0 or intensity.max() > 1):
-            raise InputError("intensity: must lie in [0, 1]")
+            raise InputError(_PIXEL_ERRORS[3])
         object.__setattr__(self, "range_m", rng)
         object.__setattr__(self, "intensity", intensity)
         object.__setattr__(self, "source", _source_array(self.source, "source", shape))
+        self._set_geometry(shape)
+        if not isinstance(self.calibration, SensorCalibration):
+            raise InputError("calibration: expected a sim.scan.SensorCalibration")
+        has_return = self.source != int(Source.NONE)
+        if not np.array_equal(has_return, np.isfinite(rng)):
+            raise InputError(_PIXEL_ERRORS[6])
+        margin = self.margin
+        if margin is None:
+            with np.errstate(divide="ignore"):
+                implied = self.calibration.margin(intensity / (rng * rng))
+            margin = np.where(has_return, np.maximum(implied, 1.0), 0.0)
+        margin = frozen_array(margin, "margin", np.float32, shape)
+        if ((margin < 1.0) & has_return).any():
+            raise InputError(_PIXEL_ERRORS[8])
+        object.__setattr__(self, "margin", margin)
+        hard = self.hard_range_m
+        if hard is None:
+            hard = np.where(np.isin(self.source, HARD_SOURCES), rng, np.inf)
+        hard = frozen_array(hard, "hard_range_m", np.float32, shape, finite=False)
+        if not (hard >= 0).all():  # NaN fails the comparison too
+            raise InputError(_PIXEL_ERRORS[9])
+        object.__setattr__(self, "hard_range_m", hard)
+
+    def _check_compiled(self):
+        """The checks of :meth:`_check_numpy` in one compiled pass over the pixels."""
+        rng = frozen_array(self.range_m, "range_m", np.float32, (None, None), finite=False)
+        shape = rng.shape
+        kinds = {"intensity": np.float32, "source": np.uint8, "margin": np.float32,
+                 "hard_range_m": np.float32}  # fmt: skip
+        arrays = {"range_m": rng} | {
+            name: frozen_array(getattr(self, name), name, dtype, shape, finite=False)
+            for name, dtype in kinds.items()
+        }
+        for name, array in arrays.items():
+            object.__setattr__(self, name, array)
+        self._set_geometry(shape, finite_azimuth=False)
+        failed = _pixel_violation(
+            *(a.reshape(-1) for a in arrays.values()),
+            self.azimuth_deg.reshape(-1),
+            max(SOURCE_NAMES),
+        )
+        if failed == 4:
+            raise InputError(f"source: unknown source code {int(self.source.max())}")
+        if failed:
+            raise InputError(_PIXEL_ERRORS[failed])
+
+    def _set_geometry(self, shape, finite_azimuth: bool = True):
+        """Object ids, beam elevations, ray azimuths, the mounting pose, time and sensor id."""
         object.__setattr__(
             self, "object_id", frozen_array(self.object_id, "object_id", np.int32, shape)
         )
@@ -329,7 +433,9 @@ class RangeImage:
             frozen_array(self.elevation_deg, "elevation_deg", np.float64, (shape[0],)),
         )
         object.__setattr__(
-            self, "azimuth_deg", frozen_array(self.azimuth_deg, "azimuth_deg", np.float64, shape)
+            self,
+            "azimuth_deg",
+            frozen_array(self.azimuth_deg, "azimuth_deg", np.float64, shape, finite_azimuth),
         )
         object.__setattr__(
             self,
@@ -338,27 +444,6 @@ class RangeImage:
         )
         object.__setattr__(self, "time_s", float(self.time_s))
         object.__setattr__(self, "sensor_id", int(self.sensor_id))
-        if not isinstance(self.calibration, SensorCalibration):
-            raise InputError("calibration: expected a sim.scan.SensorCalibration")
-        has_return = self.source != int(Source.NONE)
-        if not np.array_equal(has_return, np.isfinite(rng)):
-            raise InputError("range_m: finite exactly where source is not NONE")
-        margin = self.margin
-        if margin is None:
-            with np.errstate(divide="ignore"):
-                implied = self.calibration.margin(intensity / (rng * rng))
-            margin = np.where(has_return, np.maximum(implied, 1.0), 0.0)
-        margin = frozen_array(margin, "margin", np.float32, shape)
-        if ((margin < 1.0) & has_return).any():
-            raise InputError("margin: every return needs a detection margin >= 1")
-        object.__setattr__(self, "margin", margin)
-        hard = self.hard_range_m
-        if hard is None:
-            hard = np.where(np.isin(self.source, HARD_SOURCES), rng, np.inf)
-        hard = frozen_array(hard, "hard_range_m", np.float32, shape, finite=False)
-        if not (hard >= 0).all():  # NaN fails the comparison too
-            raise InputError("hard_range_m: must be >= 0 or inf (no NaN)")
-        object.__setattr__(self, "hard_range_m", hard)
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -7,7 +7,7 @@ import pytest
 from scipy import optimize, stats
 
 from sim.lidar import KITTI_HDL64E, hdl32e, hdl64e, vlp32c
-from sim.scan import InputError, RangeImage, SensorCalibration, Source
+from sim.scan import SOURCE_NAMES, InputError, RangeImage, SensorCalibration, Source
 
 
 def test_threshold_and_margins():
@@ -110,6 +110,53 @@ def test_range_images_check_margins_and_hard_ranges():
         r_bad[0, 0] = bad
         with pytest.raises(InputError, match="range_m: must be > 0 or inf"):
             RangeImage(r_bad, *args[1:])
+
+
+def _error(make):
+    try:
+        make()
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
+def test_compiled_range_image_checks_raise_the_numpy_checks_errors(monkeypatch):
+    """Every per-pixel check, one bad pixel at a time: the same error both ways."""
+    pytest.importorskip("numba")
+    from sim import compiled
+
+    shape = (3, 4)
+    good = {
+        "range_m": np.where(np.eye(3, 4, dtype=bool), 12.0, np.inf).astype(np.float32),
+        "intensity": np.where(np.eye(3, 4, dtype=bool), 0.4, 0.0).astype(np.float32),
+        "source": np.where(np.eye(3, 4, dtype=bool), int(Source.VEHICLE), 0).astype(np.uint8),
+        "object_id": np.full(shape, -1),
+        "elevation_deg": [-1.0, 0.0, 1.0],
+        "azimuth_deg": np.zeros(shape),
+        "margin": np.where(np.eye(3, 4, dtype=bool), 2.0, 0.0).astype(np.float32),
+        "hard_range_m": np.where(np.eye(3, 4, dtype=bool), 12.0, np.inf).astype(np.float32),
+    }
+    good["hard_range_m"][2, 3] = 0.0  # the carrying vehicle's own body: no return
+    good["margin"][1, 1] = 1.0  # just detected
+    good["source"][2, 2], good["range_m"][2, 2] = max(SOURCE_NAMES), 30.0  # the last code
+    good["margin"][2, 2] = good["intensity"][2, 2] = 1.0
+    first, empty = (0, 0), (0, 1)  # a return, a ray without one
+    bad_pixels = [
+        ("range_m", first, -2.0), ("range_m", first, np.nan), ("intensity", first, np.nan),
+        ("intensity", first, 1.5), ("intensity", first, -0.1),
+        ("source", empty, max(SOURCE_NAMES) + 1), ("azimuth_deg", first, np.inf),
+        ("range_m", first, np.inf), ("range_m", empty, 8.0), ("margin", first, np.nan),
+        ("margin", first, 0.99), ("hard_range_m", first, -1.0), ("hard_range_m", first, np.nan),
+    ]  # fmt: skip
+    cases = [good] + [{**good, name: good[name].copy()} for name, _, _ in bad_pixels]
+    for case, (name, pixel, value) in zip(cases[1:], bad_pixels, strict=True):
+        case[name][pixel] = value
+    fast = [_error(lambda c=case: RangeImage(**c)) for case in cases]
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = [_error(lambda c=case: RangeImage(**c)) for case in cases]
+    assert fast == slow
+    assert fast[0] is None and all(fast[1:])
+    assert len(set(fast[1:])) == 9  # each check named on its own
 
 
 def test_bad_calibration():
