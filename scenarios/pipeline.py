@@ -590,9 +590,14 @@ def detection_objects(detections: Detections, cloud: PointCloud) -> np.ndarray:
     if not member.any():
         return out
     det, obj = detections.point_detection[member], cloud.object_id[member]
-    pairs, counts = np.unique(np.column_stack([det, obj]), axis=0, return_counts=True)
-    order = np.lexsort((-counts, pairs[:, 0]))
-    pairs = pairs[order]
-    first = np.r_[True, pairs[1:, 0] != pairs[:-1, 0]]
-    out[pairs[first, 0]] = pairs[first, 1]
+    # The (detection, object) pairs as one integer key each, in the pairs' lexicographic
+    # order: np.unique of the 1-D keys, not of the (n, 2) rows (~10x slower).
+    ids, rank = np.unique(obj, return_inverse=True)
+    keys, counts = np.unique(det.astype(np.int64) * len(ids) + rank, return_counts=True)
+    pair_det, pair_obj = keys // len(ids), ids[keys % len(ids)]
+    order = np.lexsort((-counts, pair_det))  # per detection, most points first; ties: lower id
+    pair_det, pair_obj = pair_det[order], pair_obj[order]
+    first = np.ones(len(order), bool)
+    first[1:] = pair_det[1:] != pair_det[:-1]
+    out[pair_det[first]] = pair_obj[first]
     return out

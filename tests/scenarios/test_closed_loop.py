@@ -268,3 +268,32 @@ def test_vegetation_phantom_brakes_are_attributed_to_vegetation():
     for r in records:  # every phantom brake there is, is the bushes' (whatever the count)
         if r.phantom_brakes:
             assert "VEGETATION" in dict(r.phantom_brake_sources), r
+
+
+def test_detection_objects_is_the_majority_vehicle_of_each_detection():
+    """Against a per-detection count: most vehicle points win, ties go to the lower id."""
+    from collections import Counter
+    from types import SimpleNamespace
+
+    from scenarios.pipeline import detection_objects
+    from sim.scan import Source
+
+    class Detections(SimpleNamespace):
+        def __len__(self):
+            return self.m
+
+    rng = np.random.default_rng(5)
+    vehicle = int(Source.VEHICLE)
+    for _ in range(200):
+        n, m = int(rng.integers(1, 400)), int(rng.integers(1, 12))
+        point_detection = rng.integers(-1, m, n).astype(np.int32)
+        source = rng.choice([int(Source.NONE), int(Source.GROUND), vehicle], n).astype(np.uint8)
+        object_id = rng.choice(rng.integers(-1, 10**6, int(rng.integers(1, 6))), n)
+        got = detection_objects(
+            Detections(m=m, point_detection=point_detection),
+            SimpleNamespace(source=source, object_id=object_id.astype(np.int32)),
+        )
+        for d in range(m):
+            votes = Counter(object_id[(point_detection == d) & (source == vehicle)].tolist())
+            best = max(votes.values(), default=0)
+            assert got[d] == (min(k for k, v in votes.items() if v == best) if votes else -1)
