@@ -12,7 +12,10 @@ the frame's share of real time and 1 / ratio the real-time factor.
 
 Throughput: the same four clear car episodes of 60 s run with 1 and 2 worker
 processes (:func:`scenarios.closed_loop.run_episodes`), in km of highway
-driving per wall-clock hour, start-up included. Each spawned worker pays
+driving per wall-clock hour, start-up included: the km the ego drove, and
+the km of 80 km/h driving the same simulated hours make (the unit of the
+issue's 2,000 km/h target; the ego of the busy highway averages about 50
+km/h, so the two differ by that ratio). Each spawned worker pays
 its imports and numba cache loads once (about 1-2 s): with 20 s episodes
 that was a third of the run (2 workers gave 1.36x the throughput of one on
 2026-12-22, and 1.75x with 60 s episodes in the same session), where a
@@ -92,13 +95,15 @@ def bench_throughput(episodes: int = 4, duration_s: float = 60.0) -> list[dict]:
         EpisodeSpec(filter="paper", seed=s, duration_s=duration_s, traffic=BUSY_HIGHWAY)
         for s in range(episodes)
     ]
-    rates = {}
+    rates, driven = {}, {}
     for workers in (1, 2):
         start = time.perf_counter()
         records = run_episodes(specs, workers=workers)
-        wall = time.perf_counter() - start
-        km = sum(r.distance_km for r in records if r.ran)
-        rates[workers] = km / (wall / 3600.0)
+        wall_h = (time.perf_counter() - start) / 3600.0
+        ran = [r for r in records if r.ran]
+        rates[workers] = sum(r.distance_km for r in ran) / wall_h
+        driven[workers] = sum(r.duration_s for r in ran) / 3600.0 / wall_h
+    speed_kmh = rates[1] / driven[1]
     return [
         result(
             "loop_km_per_hour_2_workers",
@@ -107,6 +112,8 @@ def bench_throughput(episodes: int = 4, duration_s: float = 60.0) -> list[dict]:
             1.0 / rates[1],
             unit="h/km",
             km_per_hour={str(k): round(v, 1) for k, v in rates.items()},
+            km_per_hour_at_80kmh={str(k): round(80.0 * v, 1) for k, v in driven.items()},
+            mean_speed_kmh=round(speed_kmh, 1),
             speedup=rates[2] / rates[1],
         )
     ]

@@ -148,11 +148,17 @@ def _loop_rows(results: list[dict]) -> list[str]:
         )
     for r in results:
         if "km_per_hour" in r:
-            rates = r["km_per_hour"]
+            rates, at_80 = r["km_per_hour"], r.get("km_per_hour_at_80kmh")
             rows += [
                 "",
                 f"Throughput (clear car episodes): {rates['1']:.0f} km/h with 1 worker, "
-                f"{rates['2']:.0f} km/h with 2 ({r['speedup']:.2f}x).",
+                f"{rates['2']:.0f} km/h with 2 ({r['speedup']:.2f}x)"
+                + (
+                    f"; the ego averaged {r['mean_speed_kmh']:.0f} km/h, so in km of 80 km/h "
+                    f"driving: {at_80['1']:.0f} and {at_80['2']:.0f} km/h."
+                    if at_80
+                    else "."
+                ),
             ]
     return rows
 
