@@ -493,6 +493,53 @@ def nearest_horizontal_range(xy: np.ndarray, origins_xy: np.ndarray) -> np.ndarr
     return np.sqrt(best)
 
 
+def object_points(xyz, height, origins_xy, low_m, high_m, reach_m) -> np.ndarray:
+    """The points that may belong to objects: above the ground band, below the height limit,
+    within ``reach_m`` (horizontally) of the nearest sensor.
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (n, 3)
+    height : ndarray, shape (n,)
+        Height above the ground plane, metres.
+    origins_xy : ndarray, shape (k, 2)
+    low_m, high_m, reach_m : float
+
+    Returns
+    -------
+    ndarray of int64, shape (m,)
+        Their indices, ascending.
+    """
+    if compiled.enabled() and len(origins_xy):
+        index = np.empty(len(xyz), np.int64)
+        m = _object_points_kernel(
+            np.asarray(xyz, np.float64), height, np.ascontiguousarray(origins_xy, np.float64),
+            float(low_m), float(high_m), float(reach_m), index,
+        )  # fmt: skip
+        return index[:m]
+    rho = nearest_horizontal_range(xyz[:, :2], origins_xy)
+    return np.flatnonzero((height > low_m) & (height < high_m) & (rho <= reach_m))
+
+
+def _object_points_kernel(xyz, height, origins_xy, low_m, high_m, reach_m, index):
+    """:func:`object_points` point by point (ranges only of the points in the height band)."""
+    m = 0
+    for i in range(xyz.shape[0]):
+        if not (height[i] > low_m and height[i] < high_m):
+            continue
+        best = np.inf
+        for k in range(origins_xy.shape[0]):
+            dx, dy = xyz[i, 0] - origins_xy[k, 0], xyz[i, 1] - origins_xy[k, 1]
+            best = min(best, dx * dx + dy * dy)
+        if np.sqrt(best) <= reach_m:
+            index[m] = i
+            m += 1
+    return m
+
+
+_object_points_kernel = compiled.jit(_object_points_kernel)
+
+
 def _nearest_range_kernel(xy, origins_xy, out):
     """:func:`nearest_horizontal_range` point by point (the same squares, minimum and root)."""
     for i in range(xy.shape[0]):
@@ -961,16 +1008,14 @@ class DensityDetector:
         origins_xy = origins[:, :2]
         plane = fit_ground(xyz, origins_xy, cfg.ground)
         height = xyz[:, 2] - (xyz[:, :2] @ plane[:2] + plane[2])
-        rho = nearest_horizontal_range(xyz[:, :2], origins_xy)
-        index = np.flatnonzero(
-            (height > cfg.ground.height_m)
-            & (height < cfg.cluster.max_height_m)
-            & (rho <= cfg.cluster.max_range_m)
-        )
+        index = object_points(
+            xyz, height, origins_xy, cfg.ground.height_m, cfg.cluster.max_height_m,
+            cfg.cluster.max_range_m,
+        )  # fmt: skip
         kept = _rows(xyz, index)
         label = self._cluster_labels(kept[:, :2])
         boxes, features, member = self._fit(
-            kept, height[index], points.intensity[index], label, origins, plane
+            kept, np.take(height, index), np.take(points.intensity, index), label, origins, plane
         )
         point_candidate = np.full(len(xyz), -1, np.int32)
         point_candidate[index] = member

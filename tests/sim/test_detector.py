@@ -359,7 +359,8 @@ def test_detector_helpers_equal_their_numpy_forms(monkeypatch):
 
 
 def test_compiled_grouping_and_box_kernels_equal_their_numpy_forms(monkeypatch):
-    """Cells, candidate groups, tile keys, dense ranks, extents and surface spreads, exactly."""
+    """Cells, candidate groups, tile keys, dense ranks, extents, surface spreads and the
+    points above the ground, exactly."""
     pytest.importorskip("numba")
     from sim import compiled
     from sim.detector import (
@@ -367,6 +368,7 @@ def test_compiled_grouping_and_box_kernels_equal_their_numpy_forms(monkeypatch):
         _dense_ranks,
         cluster_cells,
         group_extents,
+        object_points,
         surface_spread,
         tile_keys,
     )
@@ -380,6 +382,7 @@ def test_compiled_grouping_and_box_kernels_equal_their_numpy_forms(monkeypatch):
     starts = np.cumsum(counts) - counts
     xyz = rng.uniform(-40, 40, (len(group), 3))
     height = rng.uniform(0, 3, len(group))
+    height[::7] = 0.3  # on the ground band's edge (not above it)
     theta = rng.uniform(-np.pi, np.pi, 25)
     centre, size = rng.uniform(-40, 40, (25, 3)), rng.uniform(0.5, 12, (25, 3))
     grouping = rng.integers(-1, 60, 3000)
@@ -395,6 +398,7 @@ def test_compiled_grouping_and_box_kernels_equal_their_numpy_forms(monkeypatch):
             _dense_ranks(grouping + 1, 61),
             *group_extents(xyz[:, :2], group, starts, theta),
             surface_spread(xyz, height, group, counts, centre, np.cos(theta), np.sin(theta), size),
+            object_points(xyz, height, centre[:3, :2], 0.3, 2.5, 35.0),
         ]
 
     fast = run()
