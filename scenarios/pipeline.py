@@ -498,16 +498,16 @@ class Pipeline:
         world = _transformed(detections.boxes.subset(kept), pose)
         tracker, tracked = track(tracker, world, state.time_s, self.spec.tracker)
         b, coast = tracked.boxes, tracked.coasted
-        obstacles = Obstacles.from_world(
-            np.r_[b.centers[:, 0], coast.xy_m[:, 0]],
-            np.r_[b.centers[:, 1], coast.xy_m[:, 1]],
-            np.r_[b.sizes[:, 0], coast.box_m[:, 0]],
-            np.r_[b.sizes[:, 1], coast.box_m[:, 1]],
-            np.r_[b.yaw, coast.box_m[:, 2]],
-            np.concatenate([tracked.velocity_mps, coast.velocity_mps]),
-            np.r_[tracked.track_ids, coast.track_ids],
-            pose,
-        )
+        tracks_then_coasting = (
+            (b.centers[:, 0], coast.xy_m[:, 0]),
+            (b.centers[:, 1], coast.xy_m[:, 1]),
+            (b.sizes[:, 0], coast.box_m[:, 0]),
+            (b.sizes[:, 1], coast.box_m[:, 1]),
+            (b.yaw, coast.box_m[:, 2]),
+            (tracked.velocity_mps, coast.velocity_mps),
+            (tracked.track_ids, coast.track_ids),
+        )  # np.concatenate, not np.r_ (~15 us a call on the project's machine)
+        obstacles = Obstacles.from_world(*map(np.concatenate, tracks_then_coasting), pose)
         self._last_detection = dict(
             zip(tracked.track_ids.tolist(), np.flatnonzero(kept)[tracked.index].tolist(),
                 strict=True)
