@@ -456,21 +456,27 @@ def fit_ground(xyz: np.ndarray, origins_xy: np.ndarray, config: GroundConfig) ->
         return np.zeros(3)
     sample = xyz[:: max(1, len(xyz) // (2 * GROUND_FIT_POINTS))]
     rho = nearest_horizontal_range(sample[:, :2], origins_xy)
-    ring = sample[(rho >= config.fit_min_m) & (rho <= config.fit_max_m)].astype(np.float64)
+    in_ring = np.flatnonzero((rho >= config.fit_min_m) & (rho <= config.fit_max_m))
+    ring = _rows(sample, in_ring).astype(np.float64, copy=False)
     if len(ring) < 10:
         return np.array([0.0, 0.0, float(xyz[:, 2].min()) - 1e-3])
     z = ring[:, 2]
-    counts = np.bincount(((z - z.min()) / 0.1).astype(np.int64))
-    seed = z.min() + 0.1 * (np.flatnonzero(counts >= 0.5 * counts.max())[0] + 0.5)
+    lowest = z.min()
+    counts = np.bincount(((z - lowest) / 0.1).astype(np.int64))
+    seed = lowest + 0.1 * (np.flatnonzero(counts >= 0.5 * counts.max())[0] + 0.5)
     plane = np.array([0.0, 0.0, seed])
     design = np.column_stack([ring[:, 0], ring[:, 1], np.ones(len(ring))])
     for band in (1.0, 0.5, config.band_m):
         near = np.abs(z - design @ plane) <= band
-        if near.sum() < 10:
+        if np.count_nonzero(near) < 10:
             break
         weighted = design * near[:, None]
-        plane = np.linalg.solve(weighted.T @ design + 1e-9 * np.eye(3), weighted.T @ z)
+        plane = np.linalg.solve(weighted.T @ design + _RIDGE, weighted.T @ z)
     return plane
+
+
+_RIDGE = 1e-9 * np.eye(3)
+"""Added to the ground fit's normal equations (keeps them solvable on degenerate rings)."""
 
 
 def nearest_horizontal_range(xy: np.ndarray, origins_xy: np.ndarray) -> np.ndarray:
