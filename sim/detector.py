@@ -1258,14 +1258,13 @@ def _tile_keys_kernel(xy, label, tiled, tile_length_m, tile_width_m, key):
             ranked += 1
     n = label.shape[0]
     tx, ty = np.empty(n, np.int64), np.empty(n, np.int64)
-    x0, y0, x1, y1 = np.iinfo(np.int64).max, np.iinfo(np.int64).max, 0, 0
+    x0 = y0 = np.iinfo(np.int64).max
+    x1 = y1 = np.iinfo(np.int64).min
     for i in range(n):
         key[i] = label[i]
         if tiled[label[i]]:
             tx[i] = np.int64(np.floor(xy[i, 0] / tile_length_m))
             ty[i] = np.int64(np.floor(xy[i, 1] / tile_width_m))
-            if x0 > x1:  # the first tiled point
-                x0, x1, y0, y1 = tx[i], tx[i], ty[i], ty[i]
             x0, x1 = min(x0, tx[i]), max(x1, tx[i])
             y0, y1 = min(y0, ty[i]), max(y1, ty[i])
     if ranked == 0:
