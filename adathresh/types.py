@@ -90,7 +90,7 @@ class Boxes3D:
         centers = frozen_array(self.centers, "centers", np.float64, (None, 3))
         n = len(centers)
         sizes = frozen_array(self.sizes, "sizes", np.float64, (n, 3))
-        if np.any(sizes <= 0):
+        if (sizes <= 0).any():  # the method: np.any costs ~3x more on small arrays
             raise InputError("sizes: every length, width and height must be > 0")
         object.__setattr__(self, "centers", centers)
         object.__setattr__(self, "sizes", sizes)
@@ -98,7 +98,7 @@ class Boxes3D:
         object.__setattr__(self, "labels", frozen_array(self.labels, "labels", np.str_, (n,)))
         if self.scores is not None:
             scores = frozen_array(self.scores, "scores", np.float64, (n,))
-            if np.any((scores < 0) | (scores > 1)):
+            if ((scores < 0) | (scores > 1)).any():
                 bad = scores[(scores < 0) | (scores > 1)][0]
                 raise InputError(f"scores: must lie in [0, 1], found {bad:g}")
             object.__setattr__(self, "scores", scores)

@@ -310,10 +310,10 @@ class Obstacles:
         for name in ("x_m", "y_m", "length_m", "width_m", "yaw_rad"):
             arr = frozen_array(getattr(self, name), f"Obstacles.{name}", np.float64, (n,))
             object.__setattr__(self, name, arr)
-        if np.any(self.length_m <= 0) or np.any(self.width_m <= 0):
+        if (self.length_m <= 0).any() or (self.width_m <= 0).any():
             raise InputError("Obstacles.length_m, width_m: every size must be > 0")
         speed = frozen_array(self.speed_mps, "Obstacles.speed_mps", np.float64, (n,), finite=False)
-        if np.any(np.isinf(speed)):
+        if np.isinf(speed).any():
             raise InputError("Obstacles.speed_mps: must be finite or NaN (unknown), got infinity")
         object.__setattr__(self, "speed_mps", speed)
         ids = np.asarray(self.ids)
