@@ -314,6 +314,20 @@ def _margins_numpy(margin, range_m, extinction_per_m: float, p_min: np.float32):
     return two_way, q_hard, np.maximum(q_hard, np.float32(1.0)) * p_min
 
 
+def _contest_rows(table: ScatterTable, contest: np.ndarray, p_min: np.float32) -> np.ndarray:
+    """``table._row(contest)``, with one logarithm for the rays that contest P_min itself.
+
+    Every ray without a return stronger than P_min (the sky, weak returns:
+    about half of a sweep) contests exactly ``p_min``; its row is that of
+    ``p_min``, computed once (numpy's float32 logarithm gives the same value
+    for one element as inside an array).
+    """
+    rows = np.full(contest.shape, table._row(np.array([p_min], np.float32))[0], np.float32)
+    above = np.flatnonzero(contest != p_min)
+    rows[above] = table._row(contest[above])
+    return rows
+
+
 class _Decision(NamedTuple):
     """Outcome of the strongest-return decision (indices ascending)."""
 
@@ -425,7 +439,7 @@ def transform(
         flat.margin,
         q_hard,
         contest,
-        table._row(contest),
+        _contest_rows(table, contest, p_min),
         endless,
     )
     decision = _decide(rays, table, sky, noise)

@@ -218,3 +218,18 @@ def test_bad_rain_parameters_are_clear_errors(kwargs, words):
         RainParams(**kwargs)
     for word in words:
         assert word in str(err.value)
+
+
+def test_contest_rows_equal_the_tables_rows():
+    """One logarithm for the rays that contest P_min itself, the same rows as for every ray."""
+    table = particles.scatter_table(
+        population(RainParams(rate_mm_h=25)), LISA.beam_divergence_rad, 1.5
+    )
+    p_min = np.float32(LISA.threshold_power_m2)
+    rng = np.random.default_rng(4)
+    contest = np.where(
+        rng.random(5000) < 0.5, p_min, p_min * rng.uniform(1.0, 1e4, 5000).astype(np.float32)
+    ).astype(np.float32)
+    rows = particles._contest_rows(table, contest, p_min)
+    np.testing.assert_array_equal(rows, table._row(contest))
+    assert rows.dtype == np.float32
