@@ -274,6 +274,23 @@ def _no_fog_probability(q_median, contest, sigma):
         return ndtr(np.log(contest / q_median) / np.float32(sigma)).astype(np.float32)
 
 
+def _no_fog_probabilities(q_median, contest, sigma, plateau) -> np.ndarray:
+    """:func:`_no_fog_probability` per candidate, once for the many that share one value.
+
+    The open rays beyond the fog's depth with nothing to beat but the
+    threshold (contest 1, median margin the plateau: the sky, weak returns;
+    about 60 % of a car sweep's candidates in fog 50 m) share one
+    probability; numpy's float32 logarithm gives it for one element as
+    inside an array.
+    """
+    one = np.ones(1, np.float32)
+    shared = _no_fog_probability(plateau * one, one, sigma)[0]
+    p = np.full(len(contest), shared, np.float32)
+    other = np.flatnonzero((contest != one[0]) | (q_median != plateau))
+    p[other] = _no_fog_probability(q_median[other], contest[other], sigma)
+    return p
+
+
 def transform(
     returns: Returns,
     image: RangeImage,
@@ -310,7 +327,8 @@ def transform(
         np.interp(r_end[near], table.hard_range_m, table.integral_s_m2) / table.plateau_s_m2
     ).astype(np.float32)
     u_cand = u[candidate]
-    wins = np.flatnonzero(u_cand >= _no_fog_probability(q_median, contest[candidate], sigma))
+    no_fog = _no_fog_probabilities(q_median, contest[candidate], sigma, plateau)
+    wins = np.flatnonzero(u_cand >= no_fog)
     fog_rays, fog_end, u_win = candidate[wins], r_end[wins], u_cand[wins]
     # The pulse's power given that fog won: the log-normal quantile of u.
     q_fog = q_median[wins] * np.exp(np.float32(sigma) * ndtri(u_win).astype(np.float32))

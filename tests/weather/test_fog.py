@@ -177,3 +177,18 @@ def test_bad_fog_parameters_are_clear_errors(kwargs, words):
         FogParams(**kwargs)
     for word in words:
         assert word in str(err.value)
+
+
+def test_shared_no_fog_probability_equals_the_per_ray_one():
+    """The open rays' one shared value and the rest: the same probabilities as ray by ray."""
+    from weather.fog import _no_fog_probabilities, _no_fog_probability
+
+    rng = np.random.default_rng(9)
+    plateau, sigma = np.float32(37.5), 0.31
+    q_median = np.where(rng.random(4000) < 0.8, plateau, plateau * rng.random(4000)).astype(
+        np.float32
+    )
+    contest = np.where(rng.random(4000) < 0.6, 1.0, rng.uniform(1, 80, 4000)).astype(np.float32)
+    p = _no_fog_probabilities(q_median, contest, sigma, plateau)
+    np.testing.assert_array_equal(p, _no_fog_probability(q_median, contest, sigma))
+    assert p.dtype == np.float32
