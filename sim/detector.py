@@ -1358,6 +1358,7 @@ def group_extents(
 
 
 def _extents_kernel(xy, starts, cos_t, sin_t, lo, hi):
+    """:func:`group_extents`, group by group (the same products and sums per point)."""
     for g in range(starts.shape[0]):
         a = starts[g]
         b = starts[g + 1] if g + 1 < starts.shape[0] else xy.shape[0]
@@ -1418,6 +1419,7 @@ def surface_spread(xyz, height, group, counts, centre, cos_h, sin_h, size) -> np
 
 
 def _surface_kernel(xyz, height, counts, stride, centre, cos_h, sin_h, size, out):
+    """:func:`surface_spread`, group by group: its strided points' distances, sorted, the median."""
     start = 0
     buffer = np.empty(SAMPLE_POINTS + 1, np.float64)
     for g in range(counts.shape[0]):
@@ -1458,6 +1460,7 @@ def _dense_ranks(key: np.ndarray, bound: int) -> np.ndarray:
 
 
 def _dense_ranks_kernel(key, bound, out):
+    """:func:`_dense_ranks` by a table of the keys present, ranked in one prefix pass."""
     rank = np.zeros(bound, np.int64)
     for i in range(key.shape[0]):
         rank[key[i]] = 1
