@@ -527,17 +527,25 @@ def object_points(xyz, height, origins_xy, low_m, high_m, reach_m) -> np.ndarray
     return np.flatnonzero((height > low_m) & (height < high_m) & (rho <= reach_m))
 
 
+def _nearest_range(x, y, origins_xy):
+    """Horizontal distance from (x, y) to the nearest origin (numpy's squares, minimum, root)."""
+    best = np.inf
+    for k in range(origins_xy.shape[0]):
+        dx, dy = x - origins_xy[k, 0], y - origins_xy[k, 1]
+        best = min(best, dx * dx + dy * dy)
+    return np.sqrt(best)
+
+
+_nearest_range = compiled.jit(_nearest_range)
+
+
 def _object_points_kernel(xyz, height, origins_xy, low_m, high_m, reach_m, index):
     """:func:`object_points` point by point (ranges only of the points in the height band)."""
     m = 0
     for i in range(xyz.shape[0]):
         if not (height[i] > low_m and height[i] < high_m):
             continue
-        best = np.inf
-        for k in range(origins_xy.shape[0]):
-            dx, dy = xyz[i, 0] - origins_xy[k, 0], xyz[i, 1] - origins_xy[k, 1]
-            best = min(best, dx * dx + dy * dy)
-        if np.sqrt(best) <= reach_m:
+        if _nearest_range(xyz[i, 0], xyz[i, 1], origins_xy) <= reach_m:
             index[m] = i
             m += 1
     return m
@@ -547,13 +555,9 @@ _object_points_kernel = compiled.jit(_object_points_kernel)
 
 
 def _nearest_range_kernel(xy, origins_xy, out):
-    """:func:`nearest_horizontal_range` point by point (the same squares, minimum and root)."""
+    """:func:`nearest_horizontal_range` point by point."""
     for i in range(xy.shape[0]):
-        best = np.inf
-        for k in range(origins_xy.shape[0]):
-            dx, dy = xy[i, 0] - origins_xy[k, 0], xy[i, 1] - origins_xy[k, 1]
-            best = min(best, dx * dx + dy * dy)
-        out[i] = np.sqrt(best)
+        out[i] = _nearest_range(xy[i, 0], xy[i, 1], origins_xy)
 
 
 _nearest_range_kernel = compiled.jit(_nearest_range_kernel)
@@ -804,24 +808,37 @@ def fit_rectangles_numpy(xy: np.ndarray, starts: np.ndarray, step_deg: float) ->
     )
 
 
-def _closeness_kernel(x, y, starts, cos_a, sin_a, floor, lo, hi, best_angle):
+def _spans(xy, a, b, c, s):
+    """Min and max of ``u = c x + s y`` and ``v = -s x + c y`` over the points ``a:b`` of ``xy``.
+
+    Returns ``(umin, umax, vmin, vmax)``; the same products and sums as the
+    numpy forms (:func:`group_extents`, :func:`fit_rectangles_numpy`).
+    """
+    umin, umax, vmin, vmax = np.inf, -np.inf, np.inf, -np.inf
+    for i in range(a, b):
+        u = c * xy[i, 0] + s * xy[i, 1]
+        v = -s * xy[i, 0] + c * xy[i, 1]
+        umin, umax = min(umin, u), max(umax, u)
+        vmin, vmax = min(vmin, v), max(vmax, v)
+    return umin, umax, vmin, vmax
+
+
+_spans = compiled.jit(_spans)
+
+
+def _closeness_kernel(xy, starts, cos_a, sin_a, floor, lo, hi, best_angle):
     n_groups, n_angles = len(starts), len(cos_a)
     for g in range(n_groups):
         a = starts[g]
-        b = starts[g + 1] if g + 1 < n_groups else len(x)
+        b = starts[g + 1] if g + 1 < n_groups else len(xy)
         best_score = -1.0
         for k in range(n_angles):
             c, s = cos_a[k], sin_a[k]
-            umin, umax, vmin, vmax = np.inf, -np.inf, np.inf, -np.inf
-            for i in range(a, b):
-                u = c * x[i] + s * y[i]
-                v = -s * x[i] + c * y[i]
-                umin, umax = min(umin, u), max(umax, u)
-                vmin, vmax = min(vmin, v), max(vmax, v)
+            umin, umax, vmin, vmax = _spans(xy, a, b, c, s)
             score = 0.0
             for i in range(a, b):
-                u = c * x[i] + s * y[i]
-                v = -s * x[i] + c * y[i]
+                u = c * xy[i, 0] + s * xy[i, 1]
+                v = -s * xy[i, 0] + c * xy[i, 1]
                 d = min(min(u - umin, umax - u), min(v - vmin, vmax - v))
                 score += 1.0 / max(d, floor)
             if score > best_score:
@@ -843,8 +860,7 @@ def fit_rectangles(xy: np.ndarray, starts: np.ndarray, step_deg: float) -> _Rect
     best = np.zeros(m, np.int64)
     xy = np.ascontiguousarray(xy, dtype=np.float64)
     _closeness_kernel(
-        xy[:, 0].copy(),
-        xy[:, 1].copy(),
+        xy,
         np.asarray(starts, np.int64),
         np.cos(angles),
         np.sin(angles),
@@ -1358,17 +1374,10 @@ def group_extents(
 
 
 def _extents_kernel(xy, starts, cos_t, sin_t, lo, hi):
-    """:func:`group_extents`, group by group (the same products and sums per point)."""
+    """:func:`group_extents`, group by group (:func:`_spans` of each)."""
     for g in range(starts.shape[0]):
-        a = starts[g]
         b = starts[g + 1] if g + 1 < starts.shape[0] else xy.shape[0]
-        c, s = cos_t[g], sin_t[g]
-        umin, umax, vmin, vmax = np.inf, -np.inf, np.inf, -np.inf
-        for i in range(a, b):
-            u = c * xy[i, 0] + s * xy[i, 1]
-            v = -s * xy[i, 0] + c * xy[i, 1]
-            umin, umax = min(umin, u), max(umax, u)
-            vmin, vmax = min(vmin, v), max(vmax, v)
+        umin, umax, vmin, vmax = _spans(xy, starts[g], b, cos_t[g], sin_t[g])
         lo[g, 0], lo[g, 1], hi[g, 0], hi[g, 1] = umin, vmin, umax, vmax
 
 
