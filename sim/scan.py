@@ -247,8 +247,12 @@ class SensorCalibration:
 def _source_array(value, name, shape):
     arr = frozen_array(value, name, np.uint8, shape)
     if arr.size and arr.max() > max(SOURCE_NAMES):
-        raise InputError(f"{name}: unknown source code {int(arr.max())}")
+        raise _unknown_source(name, arr)
     return arr
+
+
+def _unknown_source(name: str, source: np.ndarray) -> InputError:
+    return InputError(f"{name}: unknown source code {int(source.max())}")
 
 
 _PIXEL_ERRORS = {
@@ -418,7 +422,7 @@ class RangeImage:
             max(SOURCE_NAMES),
         )
         if failed == 4:
-            raise InputError(f"source: unknown source code {int(self.source.max())}")
+            raise _unknown_source("source", self.source)
         if failed:
             raise InputError(_PIXEL_ERRORS[failed])
 
