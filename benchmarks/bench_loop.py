@@ -19,7 +19,12 @@ km/h, so the two differ by that ratio). Each spawned worker pays
 its imports and numba cache loads once (about 1-2 s): with 20 s episodes
 that was a third of the run (2 workers gave 1.36x the throughput of one on
 2026-12-22, and 1.75x with 60 s episodes in the same session), where a
-matrix's workers run hundreds of episodes each.
+matrix's workers run hundreds of episodes each. So the steady state is
+reported too: the km over the episodes' own wall times (each measured in
+its worker, from the pipeline's construction to the last frame), times
+the number of workers (which are busy all the time: every worker runs
+the same number of equal episodes). It leaves out the worker processes'
+start and the one worker idle while the other finishes.
 """
 
 from __future__ import annotations
@@ -95,14 +100,16 @@ def bench_throughput(episodes: int = 4, duration_s: float = 60.0) -> list[dict]:
         EpisodeSpec(filter="paper", seed=s, duration_s=duration_s, traffic=BUSY_HIGHWAY)
         for s in range(episodes)
     ]
-    rates, driven = {}, {}
+    rates, driven, steady = {}, {}, {}
     for workers in (1, 2):
         start = time.perf_counter()
         records = run_episodes(specs, workers=workers)
         wall_h = (time.perf_counter() - start) / 3600.0
         ran = [r for r in records if r.ran]
-        rates[workers] = sum(r.distance_km for r in ran) / wall_h
+        km = sum(r.distance_km for r in ran)
+        rates[workers] = km / wall_h
         driven[workers] = sum(r.duration_s for r in ran) / 3600.0 / wall_h
+        steady[workers] = workers * km / (sum(r.wall_s for r in ran) / 3600.0)
     speed_kmh = rates[1] / driven[1]
     return [
         result(
@@ -115,6 +122,8 @@ def bench_throughput(episodes: int = 4, duration_s: float = 60.0) -> list[dict]:
             km_per_hour_at_80kmh={str(k): round(80.0 * v, 1) for k, v in driven.items()},
             mean_speed_kmh=round(speed_kmh, 1),
             speedup=rates[2] / rates[1],
+            steady_km_per_hour={str(k): round(v, 1) for k, v in steady.items()},
+            steady_speedup=steady[2] / steady[1],
         )
     ]
 

@@ -43,7 +43,14 @@ DETECTOR = ROOT / "docs" / "detector.json"
 FIDELITY = ROOT / "docs" / "fidelity.json"
 """The record of ``python -m scenarios.fidelity`` on the real KITTI frames (README "Fidelity")."""
 KITTI_REAL = ROOT.parent / "shared" / "data" / "kitti_real"
-TIMING_MODULES = ("bench_raycast", "bench_sim", "bench_adathresh", "bench_export", "bench_loop")
+TIMING_MODULES = (
+    "bench_raycast",
+    "bench_sim",
+    "bench_adathresh",
+    "bench_export",
+    "bench_loop",
+    "bench_startup",
+)
 """Benchmark modules whose timings the README quotes (``--timings`` reruns them)."""
 
 _BLOCK = re.compile(
@@ -129,7 +136,7 @@ def timings_table() -> str:
 
 def _loop_rows(results: list[dict]) -> list[str]:
     """The closed-loop frames of ``benchmarks/bench_loop.py`` against their budgets, and km/h."""
-    frames = [r for r in results if "budget_s" in r]
+    frames = [r for r in results if "stage_median_ms" in r]
     if not frames:
         return []
     rows = [
@@ -158,8 +165,28 @@ def _loop_rows(results: list[dict]) -> list[str]:
                     f"driving: {at_80['1']:.0f} and {at_80['2']:.0f} km/h."
                     if at_80
                     else "."
+                )
+                + (
+                    f" In the steady state (the episodes' own wall times, without the workers' "
+                    f"start): {r['steady_km_per_hour']['1']:.0f} and "
+                    f"{r['steady_km_per_hour']['2']:.0f} km/h ({r['steady_speedup']:.2f}x)."
+                    if "steady_km_per_hour" in r
+                    else ""
                 ),
             ]
+    starts = {r["name"]: r for r in results if r["name"].startswith("startup_")}
+    if starts:
+        help_, loop = starts["startup_help"], starts["startup_closed_loop"]
+        rows += [
+            "",
+            f"Start-up (fresh processes, caches warm; median [min-max]): `adathresh --help` "
+            f"{_duration(help_['value'])} [{_duration(help_['min_s'])}-{_duration(help_['max_s'])}]"
+            f" (budget {_duration(help_['budget_s'])}; a bare interpreter "
+            f"{_duration(help_['reference_value'])}); a closed-loop run to the end of its first "
+            f"frame {_duration(loop['value'])} [{_duration(loop['min_s'])}-"
+            f"{_duration(loop['max_s'])}] (budget {_duration(loop['budget_s'])}): imports "
+            f"{_duration(loop['imports_s'])}, first frame {_duration(loop['first_frame_s'])}.",
+        ]
     return rows
 
 
