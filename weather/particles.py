@@ -328,6 +328,44 @@ def _contest_rows(table: ScatterTable, contest: np.ndarray, p_min: np.float32) -
     return rows
 
 
+def _below_bound(table: ScatterTable, u: np.ndarray, row: np.ndarray) -> np.ndarray:
+    """Indices (ascending) of the rays whose uniform lies under :meth:`ScatterTable._bound`.
+
+    Parameters
+    ----------
+    table : ScatterTable
+    u : ndarray, shape (n,), float32
+        Each ray's uniform draw.
+    row : ndarray, shape (n,), float32
+        :meth:`ScatterTable._row` of each ray's contest.
+
+    Returns
+    -------
+    ndarray of intp, shape (k,)
+    """
+    if compiled.enabled():
+        return _below_bound_kernel(u, row, table.endless_probability)
+    return np.flatnonzero(u < table._bound(row))
+
+
+@compiled.jit
+def _below_bound_kernel(u, row, bound):
+    """:func:`_below_bound` in one pass (the row clipped and truncated as ``_bound`` does).
+
+    Every index is written and kept only if its ray qualifies: no branch to
+    mispredict on rays that qualify about half the time (twice numpy's speed).
+    """
+    top = len(bound) - 1
+    out = np.empty(u.size, np.intp)
+    k = 0
+    for i in range(u.size):
+        r = row[i]
+        j = 0 if r < 0 else (top if r > top else int(r))
+        out[k] = i
+        k += u[i] < bound[j]
+    return out[:k]
+
+
 class _Decision(NamedTuple):
     """Outcome of the strongest-return decision (indices ascending)."""
 
@@ -355,7 +393,7 @@ def _decide(rays: _Rays, table: ScatterTable, sky: np.float32, noise) -> _Decisi
     u, is_hit = rays.u, rays.source != int(Source.NONE)
     # Lambda grows with the range, so its value for an endless ray bounds
     # it: only rays under that bound need the two-dimensional lookup.
-    maybe = np.flatnonzero(u < table._bound(rays.row))
+    maybe = _below_bound(table, u, rays.row)
     p_scatter = np.full(len(maybe), sky, dtype=np.float32)
     aimed = ~rays.endless[maybe]
     p_scatter[aimed] = -np.expm1(

@@ -1,6 +1,7 @@
 """Rain: Marshall-Palmer / Goodin oracles, LISA's scatter statistics, noise, spray."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -233,3 +234,27 @@ def test_contest_rows_equal_the_tables_rows():
     rows = particles._contest_rows(table, contest, p_min)
     np.testing.assert_array_equal(rows, table._row(contest))
     assert rows.dtype == np.float32
+
+
+def test_compiled_bound_check_selects_the_rays_numpy_selects():
+    """The one-pass kernel takes exactly the rays under the endless-ray bound, in order."""
+    table = particles.scatter_table(
+        population(RainParams(rate_mm_h=25)), LISA.beam_divergence_rad, 1.5
+    )
+    n_rows = len(table.log10_power)
+    # a bound that differs in every row (the real one is 1 and 0 at the grid's ends)
+    table = replace(table, endless_probability=np.linspace(0.9, 0.1, n_rows, dtype=np.float32))
+    rng = np.random.default_rng(5)
+    # rows below, inside and beyond the grid, and exactly on its integers and ends
+    row = np.concatenate(
+        [rng.uniform(-3.0, n_rows + 3.0, 20000), np.arange(-1, n_rows + 2)]
+    ).astype(np.float32)
+    bound = table._bound(row)
+    # uniforms around each ray's bound, some exactly on it
+    u = np.where(rng.random(len(row)) < 0.2, bound, bound * rng.uniform(0.5, 1.5, len(row)))
+    u = u.astype(np.float32)
+    expected = np.flatnonzero(u < table._bound(row))
+    assert 0 < len(expected) < len(row)
+    np.testing.assert_array_equal(
+        particles._below_bound_kernel(u, row, table.endless_probability), expected
+    )
