@@ -1486,13 +1486,29 @@ _dense_ranks_kernel = compiled.jit(_dense_ranks_kernel)
 
 
 def _rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``array[index]`` for a 2-D array: the same rows, by ``np.take``.
+    """``array[index]`` for a 2-D array: the same rows, in a new C-contiguous array.
 
     numpy's fancy indexing gathers rows of a narrow (n, 2) or (n, 3) array
     3-13x slower than ``np.take`` along axis 0 (2.5 against 0.19 ms for
-    100,000 rows of two floats on the project's machine).
+    100,000 rows of two floats on the project's machine). But ``np.take``
+    first copies a non-contiguous array whole (the ``[:, :2]`` of points, a
+    strided sample): 4.1 ms for 100,000 random rows of such a slice, where
+    the compiled gather (:func:`_gather_rows_kernel`) takes 0.8. Indices
+    must lie in ``[0, len(array))``.
     """
-    return np.take(array, index, axis=0)
+    if array.flags.c_contiguous or not compiled.enabled():
+        return np.take(array, index, axis=0)
+    return _gather_rows_kernel(array, np.asarray(index, np.int64))
+
+
+@compiled.jit
+def _gather_rows_kernel(array, index):
+    """``np.take(array, index, axis=0)`` for a 2-D array of any strides."""
+    out = np.empty((len(index), array.shape[1]), array.dtype)
+    for i in range(len(index)):
+        for j in range(array.shape[1]):
+            out[i, j] = array[index[i], j]
+    return out
 
 
 def _anchored_centre(lo, hi, size, sensor):

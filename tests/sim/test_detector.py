@@ -358,6 +358,22 @@ def test_detector_helpers_equal_their_numpy_forms(monkeypatch):
         )
 
 
+def test_rows_of_strided_arrays_are_numpys_rows():
+    """The compiled gather of a column slice or a strided sample: np.take's rows, contiguous."""
+    pytest.importorskip("numba")
+    from sim.detector import _rows
+
+    rng = np.random.default_rng(8)
+    xyz = rng.normal(size=(5000, 3))
+    index = rng.integers(0, 2500, 4000)
+    for array in (xyz[:, :2], xyz[::2], xyz[::2, 1:], xyz.astype(np.float32)[:, :2]):
+        assert not array.flags.c_contiguous
+        rows = _rows(array, index)
+        np.testing.assert_array_equal(rows, np.take(array, index, axis=0))
+        assert rows.flags.c_contiguous and rows.dtype == array.dtype
+    assert _rows(xyz[:, :2], np.zeros(0, np.int64)).shape == (0, 2)
+
+
 def test_compiled_grouping_and_box_kernels_equal_their_numpy_forms(monkeypatch):
     """Cells, candidate groups, tile keys, dense ranks, extents, surface spreads and the
     points above the ground, exactly."""
