@@ -296,25 +296,61 @@ class _Rays(NamedTuple):
     endless: np.ndarray  # bool: nothing to beat before the rated range (a shared lookup)
 
 
-def _margins_numpy(margin, range_m, extinction_per_m: float, p_min: np.float32):
-    """Attenuated margins of the returns and the power a particle must beat.
+class _Contests(NamedTuple):
+    """Per ray, flat, shape (n,) each (float32 unless noted): what a particle must beat."""
+
+    end_m: np.ndarray  # where the ray's open part ends: min(hard range, rated range, return)
+    q_hard: np.ndarray  # the return's margin after the two-way loss (0: none)
+    contest: np.ndarray  # max(q_hard, 1) * P_min
+    endless: np.ndarray  # bool: end_m at the rated range and no return
+    above: np.ndarray  # intp, ascending: the rays whose contest is not P_min itself
+
+
+def _contests(margin, range_m, hard_range_m, two_way, p_min, reach) -> _Contests:
+    """The rays' contests, in one compiled pass where numba is installed (the same float32s).
 
     Parameters
     ----------
     margin, range_m : ndarray, shape (n,), float32
         Realised margins (0 where there is no return) and ranges (inf).
-
-    Returns
-    -------
-    two_way, q_hard, contest : ndarray, shape (n,), float32
-        ``exp(-2 alpha R)``, ``margin * two_way`` and ``max(q_hard, 1) * p_min``.
+    hard_range_m : ndarray, shape (n,), float32
+        Range of each ray's first hard surface (inf: none).
+    two_way : ndarray, shape (n,), float32
+        ``exp(-2 alpha R)`` of each return (0 where there is none).
+    p_min, reach : numpy.float32
+        The sensor's threshold power and rated range.
     """
-    two_way = np.exp(np.float32(-2.0 * extinction_per_m) * range_m)  # 0 where no return
-    q_hard = margin * two_way
-    return two_way, q_hard, np.maximum(q_hard, np.float32(1.0)) * p_min
+    if not compiled.enabled():
+        end = np.minimum(np.minimum(hard_range_m, reach), range_m)
+        q_hard = margin * two_way
+        contest = np.maximum(q_hard, np.float32(1.0)) * p_min
+        endless = (end >= reach) & (q_hard == 0)
+        return _Contests(end, q_hard, contest, endless, np.flatnonzero(contest != p_min))
+    n = len(margin)
+    out = _Contests(*(np.empty(n, np.float32) for _ in range(3)), np.empty(n, bool),
+                    np.empty(n, np.intp))  # fmt: skip
+    k = _contests_kernel(margin, range_m, hard_range_m, two_way, p_min, reach, *out)
+    return out._replace(above=out.above[:k])
 
 
-def _contest_rows(table: ScatterTable, contest: np.ndarray, p_min: np.float32) -> np.ndarray:
+@compiled.jit
+def _contests_kernel(margin, range_m, hard_range_m, two_way, p_min, reach,
+                     end, q_hard, contest, endless, above):  # fmt: skip
+    """:func:`_contests` ray by ray; returns how many rays contest more than ``p_min``."""
+    one = np.float32(1.0)
+    k = 0
+    for i in range(margin.size):
+        e = min(min(hard_range_m[i], reach), range_m[i])
+        q = margin[i] * two_way[i]
+        c = max(q, one) * p_min
+        end[i], q_hard[i], contest[i] = e, q, c
+        endless[i] = (e >= reach) & (q == 0)
+        above[k] = i
+        k += c != p_min
+    return k
+
+
+def _contest_rows(table: ScatterTable, contests: _Contests, p_min: np.float32) -> np.ndarray:
     """``table._row(contest)``, with one logarithm for the rays that contest P_min itself.
 
     Every ray without a return stronger than P_min (the sky, weak returns:
@@ -322,9 +358,9 @@ def _contest_rows(table: ScatterTable, contest: np.ndarray, p_min: np.float32) -
     ``p_min``, computed once (numpy's float32 logarithm gives the same value
     for one element as inside an array).
     """
+    contest = contests.contest
     rows = np.full(contest.shape, table._row(np.array([p_min], np.float32))[0], np.float32)
-    above = np.flatnonzero(contest != p_min)
-    rows[above] = table._row(contest[above])
+    rows[contests.above] = table._row(contest[contests.above])
     return rows
 
 
@@ -464,11 +500,11 @@ def transform(
     reach = np.float32(cal.max_range_m)
     sky = _sky_scatter(population, divergence, blind_range_m, float(p_min), float(reach))
 
-    end = np.minimum(image.open_end_m.reshape(-1), flat.range_m)
-    two_way, q_hard, contest = _margins_numpy(
-        flat.margin, flat.range_m, population.extinction_per_m, p_min
+    two_way = np.exp(np.float32(-2.0 * population.extinction_per_m) * flat.range_m)
+    contests = _contests(
+        flat.margin, flat.range_m, image.hard_range_m.reshape(-1), two_way, p_min, reach
     )
-    endless = (end >= reach) & (q_hard == 0)
+    end, q_hard, contest = contests.end_m, contests.q_hard, contests.contest
     rays = _Rays(
         u,
         end,
@@ -477,8 +513,8 @@ def transform(
         flat.margin,
         q_hard,
         contest,
-        _contest_rows(table, contest, p_min),
-        endless,
+        _contest_rows(table, contests, p_min),
+        contests.endless,
     )
     decision = _decide(rays, table, sky, noise)
 

@@ -221,18 +221,52 @@ def test_bad_rain_parameters_are_clear_errors(kwargs, words):
         assert word in str(err.value)
 
 
+def _ray_arrays(rng, n, p_min, reach):
+    """Margins, ranges, hard ranges and two-way losses of a sweep, with the edge cases.
+
+    No returns (margin 0, range inf), returns whose attenuated margin is
+    exactly 1 (contest exactly P_min), open ends before, at and beyond the
+    rated range and the return.
+    """
+    hit = rng.random(n) < 0.6
+    range_m = np.where(hit, rng.uniform(1.0, 1.2 * reach, n), np.inf).astype(np.float32)
+    two_way = np.where(hit, rng.uniform(0.2, 1.0, n), 0.0).astype(np.float32)
+    margin = np.where(hit, rng.uniform(0.5, 50.0, n), 0.0).astype(np.float32)
+    exact = hit & (rng.random(n) < 0.1)
+    two_way[exact], margin[exact] = 1.0, 1.0
+    hard = np.where(rng.random(n) < 0.5, range_m, rng.uniform(0.5, 1.5 * reach, n))
+    hard[rng.random(n) < 0.2] = np.inf
+    hard[rng.random(n) < 0.05] = reach
+    return margin, range_m, hard.astype(np.float32), two_way
+
+
+def test_compiled_contests_are_numpys(monkeypatch):
+    """The rays' contests in one compiled pass: numpy's float32s, flags and indices exactly."""
+    pytest.importorskip("numba")
+    from sim import compiled
+
+    p_min, reach = np.float32(LISA.threshold_power_m2), np.float32(LISA.max_range_m)
+    rays = _ray_arrays(np.random.default_rng(6), 20000, p_min, reach)
+    fast = particles._contests(*rays, p_min, reach)
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = particles._contests(*rays, p_min, reach)
+    for name, a, b in zip(fast._fields, fast, slow, strict=True):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+        assert a.dtype == b.dtype, name
+    assert 0 < len(fast.above) < 20000 and 0 < fast.endless.sum() < 20000
+
+
 def test_contest_rows_equal_the_tables_rows():
     """One logarithm for the rays that contest P_min itself, the same rows as for every ray."""
     table = particles.scatter_table(
         population(RainParams(rate_mm_h=25)), LISA.beam_divergence_rad, 1.5
     )
-    p_min = np.float32(LISA.threshold_power_m2)
-    rng = np.random.default_rng(4)
-    contest = np.where(
-        rng.random(5000) < 0.5, p_min, p_min * rng.uniform(1.0, 1e4, 5000).astype(np.float32)
-    ).astype(np.float32)
-    rows = particles._contest_rows(table, contest, p_min)
-    np.testing.assert_array_equal(rows, table._row(contest))
+    p_min, reach = np.float32(LISA.threshold_power_m2), np.float32(LISA.max_range_m)
+    contests = particles._contests(*_ray_arrays(np.random.default_rng(4), 5000, p_min, reach),
+                                   p_min, reach)  # fmt: skip
+    assert (contests.contest == p_min).mean() > 0.3
+    rows = particles._contest_rows(table, contests, p_min)
+    np.testing.assert_array_equal(rows, table._row(contests.contest))
     assert rows.dtype == np.float32
 
 
