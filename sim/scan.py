@@ -201,7 +201,28 @@ class SensorCalibration:
         return self.report(np.asarray(intensity, dtype=np.float32) * loss)
 
     def report(self, value) -> np.ndarray:
-        """An intensity as the sensor reports it: saturated at 1, 0 below the floor, in steps."""
+        """An intensity as the sensor reports it: saturated at 1, 0 below the floor, in steps.
+
+        float32, shape of ``value``; in one compiled pass where numba is
+        installed (numpy's minimum with a float32 scalar runs about 5x slower
+        than with an array on the project's machine, and this runs on every
+        sweep and after every weather effect).
+        """
+        value = np.asarray(value)
+        if compiled.enabled() and value.ndim:
+            value = np.ascontiguousarray(value, np.float32)
+            out = np.empty_like(value)
+            _report_kernel(
+                value.reshape(-1),
+                np.float32(self.intensity_floor),
+                np.float32(self.intensity_step),
+                out.reshape(-1),
+            )
+            return out
+        return self._report_numpy(value)
+
+    def _report_numpy(self, value) -> np.ndarray:
+        """:meth:`report` in numpy (the kernel's twin)."""
         value = np.minimum(value, np.float32(1.0)).astype(np.float32, copy=False)
         if self.intensity_floor:
             value = np.where(value < np.float32(self.intensity_floor), np.float32(0.0), value)
@@ -266,6 +287,22 @@ _PIXEL_ERRORS = {
     9: "hard_range_m: must be >= 0 or inf (no NaN)",
 }
 """A range image's per-pixel checks, by the code :func:`_pixel_violation` returns (4: source)."""
+
+
+@compiled.jit
+def _report_kernel(value, floor, step, out):
+    """:meth:`SensorCalibration._report_numpy` value by value (the same float32 operations;
+    NaN stays NaN, as through numpy's minimum)."""
+    one = np.float32(1.0)
+    for i in range(value.size):
+        v = value[i]
+        if v > one:
+            v = one
+        if floor and v < floor:
+            v = np.float32(0.0)
+        if step:
+            v = np.rint(v / step) * step
+        out[i] = v
 
 
 def _pixel_violation(range_m, intensity, source, margin, hard_range_m, azimuth_deg, max_source):

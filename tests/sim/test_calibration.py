@@ -75,6 +75,34 @@ def test_intensity_response_floor_saturation_and_attenuation():
     )
 
 
+def test_compiled_report_is_numpys(monkeypatch):
+    """The reported intensity in one compiled pass: numpy's float32s, NaN and -0 included."""
+    pytest.importorskip("numba")
+    from sim import compiled
+
+    rng = np.random.default_rng(9)
+    step = 0.01
+    values = [
+        rng.uniform(0.0, 1.3, (40, 50)).astype(np.float32),  # 2-D, saturating
+        np.float32([-0.0, 0.0, 0.005, 0.015, 0.025, 0.14, 0.1399, np.nan, 1.0, 1.0000001]),
+        (np.arange(200) * step + step / 2).astype(np.float32),  # ties between steps
+        rng.uniform(0.0, 1.3, 300),  # float64 in
+        np.zeros(0, np.float32),
+    ]
+    cals = [
+        SensorCalibration(intensity_floor=0.14, intensity_step=step),
+        SensorCalibration(intensity_floor=0.0, intensity_step=step),
+        SensorCalibration(intensity_floor=0.14, intensity_step=0.0),
+    ]
+    fast = [cal.report(v) for cal in cals for v in values]
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = [cal.report(v) for cal in cals for v in values]
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert a.dtype == b.dtype == np.float32 and a.shape == b.shape
+        np.testing.assert_array_equal(np.signbit(a), np.signbit(b))
+
+
 def test_presets_share_one_detection_curve_scaled_to_their_rated_range():
     for sensor, rated in ((hdl32e(), 100.0), (vlp32c(), 200.0), (hdl64e(), 120.0)):
         cal = sensor.calibration
