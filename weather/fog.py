@@ -64,6 +64,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+from sim import compiled
 from sim.scan import InputError, RangeImage, SensorCalibration, Source
 from weather import draws
 from weather.context import NEGLIGIBLE_PROBABILITY, WeatherContext
@@ -291,6 +292,58 @@ def _no_fog_probabilities(q_median, contest, sigma, plateau) -> np.ndarray:
     return p
 
 
+def _candidates(margin, two_way, hard_range_m, max_range_m, reach, overlap_start_m):
+    """The rays fog could outshine, with their attenuated margins, contests and open ends.
+
+    Parameters
+    ----------
+    margin, two_way, hard_range_m : ndarray, shape (n,), float32
+        Each ray's realised margin (0: no return), ``exp(-2 alpha R)`` and
+        first hard surface's range (inf: none).
+    max_range_m, reach, overlap_start_m : numpy.float32
+        The rated range; the contest beyond which fog is negligible; where
+        the beam's overlap with the receiver begins.
+
+    Returns
+    -------
+    q_hard : ndarray, shape (n,), float32
+        ``margin * two_way``.
+    candidate : ndarray of intp, shape (k,), ascending
+        The rays with ``max(q_hard, 1) < reach`` whose open part ends beyond
+        the overlap's start.
+    contest, end_m : ndarray, shape (k,), float32
+        Their ``max(q_hard, 1)`` and ``min(hard_range_m, max_range_m)``.
+    """
+    if not compiled.enabled():
+        q_hard = margin * two_way
+        contest = np.maximum(q_hard, np.float32(1.0))
+        end = np.minimum(hard_range_m, max_range_m)
+        candidate = np.flatnonzero((contest < reach) & (end > overlap_start_m))
+        return q_hard, candidate, contest[candidate], end[candidate]
+    n = len(margin)
+    q_hard, contest, end = (np.empty(n, np.float32) for _ in range(3))
+    candidate = np.empty(n, np.intp)
+    k = _candidates_kernel(margin, two_way, hard_range_m, max_range_m, reach, overlap_start_m,
+                           q_hard, candidate, contest, end)  # fmt: skip
+    return q_hard, candidate[:k], contest[:k], end[:k]
+
+
+@compiled.jit
+def _candidates_kernel(margin, two_way, hard_range_m, max_range_m, reach, overlap_start_m,
+                       q_hard, candidate, contest, end):  # fmt: skip
+    """:func:`_candidates` ray by ray (float32 throughout); returns how many are candidates."""
+    one = np.float32(1.0)
+    k = 0
+    for i in range(margin.size):
+        q = margin[i] * two_way[i]
+        q_hard[i] = q
+        c = max(q, one)
+        e = min(hard_range_m[i], max_range_m)
+        candidate[k], contest[k], end[k] = i, c, e
+        k += (c < reach) & (e > overlap_start_m)
+    return k
+
+
 def transform(
     returns: Returns,
     image: RangeImage,
@@ -313,21 +366,24 @@ def transform(
 
     is_hit = flat.source != int(Source.NONE)
     two_way = np.exp(np.float32(-2.0 * params.extinction_per_m) * flat.range_m)  # 0 for sky
-    q_hard = flat.margin * two_way
-    contest = np.maximum(q_hard, np.float32(1.0))
-    # The fog lies on the open part of the ray, in front of its first hard surface.
-    end = image.open_end_m.reshape(-1)
-    # Beyond this margin fog beats the target with a negligible probability.
+    # The fog lies on the open part of the ray, in front of its first hard surface;
+    # beyond the margin ``reach`` it beats the target with a negligible probability.
     reach = plateau * np.float32(math.exp(-sigma * ndtri(NEGLIGIBLE_PROBABILITY)))
-    candidate = np.flatnonzero((contest < reach) & (end > params.overlap_start_m))
-    r_end = end[candidate]
+    q_hard, candidate, contest, r_end = _candidates(
+        flat.margin,
+        two_way,
+        image.hard_range_m.reshape(-1),
+        np.float32(cal.max_range_m),
+        reach,
+        np.float32(params.overlap_start_m),
+    )
     q_median = np.full(len(candidate), plateau, dtype=np.float32)
     near = np.flatnonzero(r_end < table.hard_range_m[-1])
     q_median[near] *= (
         np.interp(r_end[near], table.hard_range_m, table.integral_s_m2) / table.plateau_s_m2
     ).astype(np.float32)
     u_cand = u[candidate]
-    no_fog = _no_fog_probabilities(q_median, contest[candidate], sigma, plateau)
+    no_fog = _no_fog_probabilities(q_median, contest, sigma, plateau)
     wins = np.flatnonzero(u_cand >= no_fog)
     fog_rays, fog_end, u_win = candidate[wins], r_end[wins], u_cand[wins]
     # The pulse's power given that fog won: the log-normal quantile of u.

@@ -192,3 +192,28 @@ def test_shared_no_fog_probability_equals_the_per_ray_one():
     p = _no_fog_probabilities(q_median, contest, sigma, plateau)
     np.testing.assert_array_equal(p, _no_fog_probability(q_median, contest, sigma))
     assert p.dtype == np.float32
+
+
+def test_compiled_fog_candidates_are_numpys(monkeypatch):
+    """The candidate rays in one compiled pass: numpy's float32s and indices, edges included."""
+    pytest.importorskip("numba")
+    from sim import compiled
+    from weather.fog import _candidates
+
+    rng = np.random.default_rng(10)
+    n = 20000
+    hit = rng.random(n) < 0.6
+    margin = np.where(hit, rng.uniform(0.1, 200.0, n), 0.0).astype(np.float32)
+    two_way = np.where(hit, rng.uniform(0.05, 1.0, n), 0.0).astype(np.float32)
+    hard = np.where(rng.random(n) < 0.3, np.inf, rng.uniform(0.0, 150.0, n)).astype(np.float32)
+    max_range, reach, start = np.float32(100.0), np.float32(60.0), np.float32(0.3)
+    # contests exactly at the reach, open ends exactly at the rated range and the overlap's start
+    margin[:50], two_way[:50] = reach, 1.0
+    hard[50:100], hard[100:150] = max_range, start
+    fast = _candidates(margin, two_way, hard, max_range, reach, start)
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = _candidates(margin, two_way, hard, max_range, reach, start)
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert a.dtype == b.dtype
+    assert 0 < len(fast[1]) < n
