@@ -761,6 +761,140 @@ class _Rectangles:
     hi: np.ndarray  # (m, 2) maximum along the two axes
 
 
+@dataclass(frozen=True)
+class _Groups:
+    """Per-candidate statistics of the points (m,) each, as numpy's reductions give them."""
+
+    counts: np.ndarray  # int, points
+    centroid: np.ndarray  # (m, 2)
+    height_max: np.ndarray  # above the ground
+    height_min: np.ndarray
+    mean_intensity: np.ndarray
+
+
+def _greater(a, b):
+    """``np.maximum(a, b)`` of two non-NaN floats: ``b`` on ties (0 and -0 included)."""
+    return a if a > b else b
+
+
+def _lesser(a, b):
+    """``np.minimum(a, b)`` of two non-NaN floats: ``b`` on ties."""
+    return a if a < b else b
+
+
+def _clipped(x, lo, hi):
+    """``np.clip(x, lo, hi)`` of non-NaN floats: ``x`` on ties with either bound."""
+    y = lo if x < lo else x
+    return hi if y > hi else y
+
+
+_greater = compiled.jit(_greater)
+_lesser = compiled.jit(_lesser)
+_clipped = compiled.jit(_clipped)
+
+
+@compiled.jit
+def _line_of_sight_kernel(centroid, origins_xy, nearest, los):
+    """Per candidate, the nearest sensor (first on ties) and the line of sight to its centroid."""
+    for g in range(len(centroid)):
+        best, k = np.inf, 0
+        for s in range(len(origins_xy)):
+            dx, dy = centroid[g, 0] - origins_xy[s, 0], centroid[g, 1] - origins_xy[s, 1]
+            d = dx * dx + dy * dy
+            if d < best:
+                best, k = d, s
+        nearest[g] = k
+        los[g, 0] = centroid[g, 0] - origins_xy[k, 0]
+        los[g, 1] = centroid[g, 1] - origins_xy[k, 1]
+
+
+@compiled.jit
+def _template_kernel(theta, lo, hi, cos_rel, height_max, beam_step, los_angle, class_sizes,
+                     widest, sqrt_half, heading, spans, visible, size, cls, mismatch,
+                     long_los, rel_heading):  # fmt: skip
+    """Heading, visible spans, template class and size of each candidate
+    (:meth:`DensityDetector._boxes_numpy`'s operations, candidate by candidate).
+
+    ``spans`` gets (lo, hi) along the heading and across it; ``long_los`` the
+    long side's direction minus the line of sight, ``rel_heading`` the
+    heading minus the line of sight (the arguments of numpy's sines after).
+    """
+    half_pi = np.pi / 2
+    for g in range(len(theta)):
+        e0, e1 = hi[g, 0] - lo[g, 0], hi[g, 1] - lo[g, 1]
+        if _greater(e0, e1) <= widest:
+            along = abs(cos_rel[g]) >= sqrt_half
+        else:
+            along = e0 >= e1
+        heading[g] = theta[g] if along else theta[g] + half_pi
+        if along:
+            lo_l, hi_l, lo_w, hi_w = lo[g, 0], hi[g, 0], lo[g, 1], hi[g, 1]
+        else:
+            lo_l, hi_l, lo_w, hi_w = lo[g, 1], hi[g, 1], -hi[g, 0], -lo[g, 0]
+        spans[g, 0], spans[g, 1], spans[g, 2], spans[g, 3] = lo_l, hi_l, lo_w, hi_w
+        v0, v1, v2 = hi_l - lo_l, hi_w - lo_w, height_max[g]
+        visible[g, 0], visible[g, 1], visible[g, 2] = v0, v1, v2
+        tol_h = _greater(0.3, beam_step[g])
+        best, k = np.inf, 0
+        for c in range(len(class_sizes)):
+            s0, s1, s2 = class_sizes[c, 0], class_sizes[c, 1], class_sizes[c, 2]
+            over = _greater(0.0, v0 - s0) / s0 + _greater(0.0, v1 - s1) / s1
+            value = over + _greater(0.0, abs(v2 - s2) - tol_h) / s2
+            if value < best:
+                best, k = value, c
+        cls[g], mismatch[g] = k, best
+        for a in range(3):
+            size[g, a] = _greater(visible[g, a], class_sizes[k, a])
+        long_los[g] = (theta[g] + (0.0 if e0 >= e1 else half_pi)) - los_angle[g]
+        rel_heading[g] = heading[g] - los_angle[g]
+
+
+def _anchored(lo, hi, size, sensor):
+    """:func:`_anchored_centre` of one span."""
+    if hi - lo < size:
+        return lo + size / 2 if abs(sensor - lo) <= abs(sensor - hi) else hi - size / 2
+    return 0.5 * (lo + hi)
+
+
+_anchored = compiled.jit(_anchored)
+
+
+@compiled.jit
+def _centre_kernel(spans, size, sensor_xy, ch, sh, plane, centre):
+    """Box centres, candidate by candidate (:meth:`DensityDetector._boxes_numpy`'s operations)."""
+    for g in range(len(ch)):
+        sx, sy, c, s = sensor_xy[g, 0], sensor_xy[g, 1], ch[g], sh[g]
+        c_l = _anchored(spans[g, 0], spans[g, 1], size[g, 0], sx * c + sy * s)
+        c_w = _anchored(spans[g, 2], spans[g, 3], size[g, 1], -sx * s + sy * c)
+        cx, cy = c_l * c - c_w * s, c_l * s + c_w * c
+        centre[g, 0], centre[g, 1] = cx, cy
+        centre[g, 2] = (cx * plane[0] + cy * plane[1] + plane[2]) + size[g, 2] / 2
+
+
+@compiled.jit
+def _features_kernel(counts, r, mismatch, surface, height_min, mean_intensity, visible, lo, hi,
+                     size, beam_step, sin_long, sin_rel, cos_rel, bottom_angle, top_angle,
+                     lowest, highest, elevation_step, azimuth_step, saturation, lone_depth,
+                     features):  # fmt: skip
+    """The feature rows (:data:`FEATURES` order), candidate by candidate."""
+    for g in range(len(counts)):
+        e0, e1 = hi[g, 0] - lo[g, 0], hi[g, 1] - lo[g, 1]
+        facing = 1.0 if _lesser(e0, e1) > lone_depth else abs(sin_long[g])
+        cross = size[g, 0] * abs(sin_rel[g]) + size[g, 1] * abs(cos_rel[g])
+        bottom = _clipped(bottom_angle[g], lowest, highest)
+        top = _clipped(top_angle[g], lowest, highest)
+        beams = (top - bottom) / elevation_step
+        expected = (cross / r[g] / azimuth_step) * (_greater(beams, 1.0) if top > bottom else 0.0)
+        n = counts[g]
+        features[g, 0], features[g, 1] = n, r[g]
+        features[g, 2] = n / _clipped(expected, 1.0, saturation)
+        features[g, 3], features[g, 4], features[g, 5] = mismatch[g], surface[g], facing
+        features[g, 6] = _greater(0.0, height_min[g] - beam_step[g])
+        features[g, 7] = mean_intensity[g]
+        for a in range(3):
+            features[g, 8 + a] = visible[g, a]
+
+
 def _closeness_angles(step_deg: float) -> np.ndarray:
     return np.radians(np.arange(0.0, 90.0, step_deg))
 
@@ -1127,9 +1261,43 @@ class DensityDetector:
         starts = _group_starts(counts)
         member[sorted_idx] = group
         p, h = _rows(xyz, sorted_idx), height[sorted_idx]
-
         rect = self._rectangles(p[:, :2], group, starts, counts)
-        centroid = np.add.reduceat(p[:, :2], starts, axis=0) / counts[:, None]
+        groups = _Groups(
+            counts,
+            np.add.reduceat(p[:, :2], starts, axis=0) / counts[:, None],
+            np.maximum.reduceat(h, starts),
+            np.minimum.reduceat(h, starts),
+            np.add.reduceat(intensity[sorted_idx].astype(np.float64), starts) / counts,
+        )
+        boxes = self._boxes if compiled.enabled() else self._boxes_numpy
+        centre, size, heading, cls, features = boxes(rect, groups, origins, plane, p, h, group)
+        return Boxes3D(centre, size, _wrap(heading), self._class_names[cls]), features, member
+
+    def _boxes_numpy(self, rect, groups, origins, plane, p, h, group):
+        """Boxes and features of the candidates from their rectangles and point statistics.
+
+        Parameters
+        ----------
+        rect : _Rectangles
+        groups : _Groups
+        origins : ndarray, shape (s, 3)
+            The sensors' positions in the points' frame.
+        plane : ndarray, shape (3,)
+            The ground plane.
+        p, h, group : ndarray, shapes (k, 3), (k,), (k,)
+            The candidates' points (grouped), their heights above the ground and candidates.
+
+        Returns
+        -------
+        centre, size : ndarray, shape (m, 3)
+        heading : ndarray, shape (m,)
+            Unwrapped.
+        cls : ndarray of int, shape (m,)
+            Template index.
+        features : ndarray, shape (m, len(FEATURES))
+        """
+        cfg, counts, centroid = self.config, groups.counts, groups.centroid
+        m = len(counts)
         nearest = np.argmin(
             ((centroid[:, None, :] - origins[None, :, :2]) ** 2).sum(axis=-1), axis=1
         )
@@ -1153,7 +1321,7 @@ class DensityDetector:
         # Across a heading along the rectangle's second axis (theta + 90 deg), the
         # left direction is minus the first axis: its span flips sign.
         lo_w, hi_w = np.where(along_first, lo_w, -hi_w), np.where(along_first, hi_w, -lo_w)
-        visible = np.column_stack([hi_l - lo_l, hi_w - lo_w, np.maximum.reduceat(h, starts)])
+        visible = np.column_stack([hi_l - lo_l, hi_w - lo_w, groups.height_max])
 
         # Class by template, with a height tolerance of one beam step at that range.
         beam_step = np.radians(cfg.resolution.elevation_deg) * r
@@ -1201,7 +1369,6 @@ class DensityDetector:
         expected = (cross / r / np.radians(res.azimuth_deg)) * np.where(
             top > bottom, np.maximum(beams, 1.0), 0.0
         )
-        mean_intensity = np.add.reduceat(intensity[sorted_idx].astype(np.float64), starts) / counts
         features = np.column_stack(
             [
                 counts,
@@ -1210,12 +1377,47 @@ class DensityDetector:
                 mismatch,
                 surface,
                 facing,
-                np.maximum(0.0, np.minimum.reduceat(h, starts) - beam_step),
-                mean_intensity,
+                np.maximum(0.0, groups.height_min - beam_step),
+                groups.mean_intensity,
                 visible,
             ]
         )
-        return Boxes3D(centre, size, _wrap(heading), self._class_names[cls]), features, member
+        return centre, size, heading, cls, features
+
+    def _boxes(self, rect, groups, origins, plane, p, h, group):
+        """:meth:`_boxes_numpy` with the arithmetic in compiled passes between numpy's
+        transcendental functions and products (the same floats, signed zeros included)."""
+        cfg, res = self.config, self.config.resolution
+        counts, m = groups.counts, len(groups.counts)
+        nearest, los = np.empty(m, np.int64), np.empty((m, 2))
+        _line_of_sight_kernel(groups.centroid, np.ascontiguousarray(origins[:, :2]), nearest, los)
+        sensor_xy = origins[nearest, :2]
+        r = np.maximum(np.hypot(los[:, 0], los[:, 1]), 1e-3)
+        los_angle = np.arctan2(los[:, 1], los[:, 0])
+        beam_step = np.radians(cfg.resolution.elevation_deg) * r
+        spans, visible, size = np.empty((m, 4)), np.empty((m, 3)), np.empty((m, 3))
+        heading, mismatch, long_los, rel_heading = (np.empty(m) for _ in range(4))
+        cls = np.empty(m, np.int64)
+        _template_kernel(
+            rect.theta, rect.lo, rect.hi, np.cos(rect.theta - los_angle), groups.height_max,
+            beam_step, los_angle, self._class_sizes, self._class_sizes[:, 1].max(),
+            np.sqrt(0.5), heading, spans, visible, size, cls, mismatch, long_los, rel_heading,
+        )  # fmt: skip
+        ch, sh = np.cos(heading), np.sin(heading)
+        centre = np.empty((m, 3))
+        _centre_kernel(spans, size, sensor_xy, ch, sh, plane, centre)
+        surface = surface_spread(p, h, group, counts, centre, ch, sh, size)
+        mount = origins[nearest, 2] - (sensor_xy @ plane[:2] + plane[2])
+        features = np.empty((m, len(FEATURES)))
+        _features_kernel(
+            counts, r, mismatch, surface, groups.height_min, groups.mean_intensity, visible,
+            rect.lo, rect.hi, size, beam_step, np.sin(long_los), np.sin(rel_heading),
+            np.cos(rel_heading), np.arctan2(cfg.ground.height_m - mount, r),
+            np.arctan2(size[:, 2] - mount, r), *np.radians(res.elevation_range_deg()),
+            np.radians(res.elevation_deg), np.radians(res.azimuth_deg),
+            cfg.score.completeness_saturation, LONE_FACE_DEPTH_M, features,
+        )  # fmt: skip
+        return centre, size, heading, cls, features
 
 
 def tile_keys(xy, label, tiled, tile_length_m, tile_width_m) -> tuple[np.ndarray, int]:

@@ -301,7 +301,8 @@ def test_compiled_rectangle_fit_agrees_with_its_numpy_twin():
 
 
 def test_compiled_detector_passes_equal_the_numpy_path(monkeypatch):
-    """Counting sorts, strided samples, dense tile keys and nearest ranges, both ways, exactly."""
+    """Counting sorts, strided samples, tile keys, nearest ranges, boxes and features, both
+    ways, exactly (signed zeros included)."""
     pytest.importorskip("numba")
     from sim import compiled
 
@@ -323,9 +324,69 @@ def test_compiled_detector_passes_equal_the_numpy_path(monkeypatch):
     slow = DETECTOR.candidates(points)
     np.testing.assert_array_equal(fast.point_candidate, slow.point_candidate)
     np.testing.assert_array_equal(fast.features, slow.features)
+    np.testing.assert_array_equal(np.signbit(fast.features), np.signbit(slow.features))
     for name in ("centers", "sizes", "yaw", "labels"):
         np.testing.assert_array_equal(getattr(fast.boxes, name), getattr(slow.boxes, name))
+    np.testing.assert_array_equal(np.signbit(fast.boxes.centers), np.signbit(slow.boxes.centers))
     assert len(fast.boxes) >= 8  # the cars and the mass's tiles
+
+
+def test_compiled_boxes_equal_the_numpy_boxes_on_ties():
+    """Boxes and features from rectangles built on the ties every comparison can meet.
+
+    Square rectangles, extents exactly the widest template's width, visible
+    sizes exactly a template's, spans exactly the size, sensors equidistant
+    from a candidate and from both ends of a span, floating heights exactly
+    one beam step, headings of -0, on a tilted ground.
+    """
+    pytest.importorskip("numba")
+    from sim.detector import _Groups, _Rectangles
+
+    rng = np.random.default_rng(12)
+    sizes, widest = DETECTOR._class_sizes, DETECTOR._class_sizes[:, 1].max()
+    m, k = 48, 6
+    centroid = rng.uniform(-40, 40, (m, 2))
+    centroid[:4] = [[0.0, 5.0], [0.0, -7.0], [3.0, 0.0], [0.0, 0.0]]  # equidistant sensors
+    origins = np.array([[-1.0, 0.0, 1.9], [1.0, 0.0, 1.9], [0.0, 0.0, 2.1]])
+    theta = rng.uniform(0, np.pi / 2, m)
+    theta[::5] = -0.0
+    lo = rng.uniform(-3, 0, (m, 2))
+    ext = rng.uniform(0.2, 6.0, (m, 2))
+    ext[::3, 1] = ext[::3, 0]  # squares
+    ext[1::4] = widest  # exactly the widest template
+    ext[2::6] = sizes[rng.integers(0, len(sizes), len(ext[2::6])), :2]  # a template's extents
+    ext[5::7, 0] = 0.3  # exactly the lone face's depth
+    hi = lo + ext
+    r = np.maximum(
+        np.hypot(
+            *(
+                centroid
+                - origins[
+                    np.argmin(((centroid[:, None] - origins[None, :, :2]) ** 2).sum(-1), axis=1), :2
+                ]
+            ).T
+        ),
+        1e-3,
+    )
+    beam_step = np.radians(DETECTOR.config.resolution.elevation_deg) * r
+    height_max = sizes[rng.integers(0, len(sizes), m), 2]  # a template's height
+    height_min = np.where(rng.random(m) < 0.5, beam_step, rng.uniform(0, 1, m))
+    counts = np.full(m, k)
+    group = np.repeat(np.arange(m), k)
+    p = np.repeat(np.column_stack([centroid, np.zeros(m)]), k, axis=0) + rng.normal(
+        0, 0.5, (m * k, 3)
+    )
+    h = rng.uniform(0, 2, m * k)
+    groups = _Groups(counts, centroid, height_max, height_min, rng.random(m))
+    rect = _Rectangles(theta, lo, hi)
+    plane = np.array([0.01, -0.02, -1.7])
+    fast = DETECTOR._boxes(rect, groups, origins, plane, p, h, group)
+    slow = DETECTOR._boxes_numpy(rect, groups, origins, plane, p, h, group)
+    for name, a, b in zip(
+        ("centre", "size", "heading", "cls", "features"), fast, slow, strict=True
+    ):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+        np.testing.assert_array_equal(np.signbit(a), np.signbit(b), err_msg=name)
 
 
 def test_detector_helpers_equal_their_numpy_forms(monkeypatch):
