@@ -426,7 +426,7 @@ def _decide(rays: _Rays, table: ScatterTable, sky: np.float32, noise) -> _Decisi
     -------
     _Decision
     """
-    u, is_hit = rays.u, rays.source != int(Source.NONE)
+    u = rays.u
     # Lambda grows with the range, so its value for an endless ray bounds
     # it: only rays under that bound need the two-dimensional lookup.
     maybe = _below_bound(table, u, rays.row)
@@ -436,13 +436,70 @@ def _decide(rays: _Rays, table: ScatterTable, sky: np.float32, noise) -> _Decisi
         -table._interpolate(rays.row[maybe[aimed]], rays.end_m[maybe[aimed]])
     )
     win = maybe[u[maybe] < p_scatter]
-    hard = is_hit.copy()
+    return _Decision(win, *_survivors(rays, win, noise))
+
+
+def _survivors(rays: _Rays, win: np.ndarray, noise) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The returns no particle outshines: those lost, and those with range noise.
+
+    Parameters
+    ----------
+    rays : _Rays
+    win : ndarray of intp, ascending
+        The rays whose strongest return is a particle.
+    noise : RangeNoise
+
+    Returns
+    -------
+    lost, noisy : ndarray of intp, ascending
+        Returns whose attenuated margin fell below 1; surviving returns with
+        range noise of at least :data:`_NOISE_FLOOR_M`.
+    sigma_m : ndarray, shape (len(noisy),), float32
+        Their noise (:meth:`RangeNoise.sigma_m`), in one compiled pass where
+        numba is installed (the same float32 operations).
+    """
+    floor = np.float32(_NOISE_FLOOR_M)
+    if compiled.enabled():
+        n = len(rays.q_hard)
+        lost, noisy, sigma = np.empty(n, np.intp), np.empty(n, np.intp), np.empty(n, np.float32)
+        n_lost, n_noisy = _survivors_kernel(
+            rays.source, win, rays.q_hard, rays.q_clear, rays.range_m,
+            np.float32(noise.per_metre), np.float32(noise.snr_variance_m2), floor,
+            lost, noisy, sigma,
+        )  # fmt: skip
+        return lost[:n_lost], noisy[:n_noisy], sigma[:n_noisy]
+    hard = rays.source != int(Source.NONE)
     hard[win] = False
     lost = np.flatnonzero(hard & (rays.q_hard < 1.0))
     survive = np.flatnonzero(hard & (rays.q_hard >= 1.0))
     sigma = noise.sigma_m(rays.range_m[survive], rays.q_hard[survive], rays.q_clear[survive])
-    keep = sigma >= np.float32(_NOISE_FLOOR_M)
-    return _Decision(win, lost, survive[keep], sigma[keep])
+    keep = sigma >= floor
+    return lost, survive[keep], sigma[keep]
+
+
+@compiled.jit
+def _survivors_kernel(source, win, q_hard, q_clear, range_m, per_metre, snr_variance, floor,
+                      lost, noisy, sigma):  # fmt: skip
+    """:func:`_survivors` ray by ray; returns how many are lost and how many noisy."""
+    one, zero = np.float32(1.0), np.float32(0.0)
+    w = n_lost = n_noisy = 0
+    for i in range(len(q_hard)):
+        if w < len(win) and win[w] == i:
+            w += 1
+            continue
+        if source[i] == 0:  # Source.NONE
+            continue
+        q = q_hard[i]
+        if q < one:
+            lost[n_lost] = i
+            n_lost += 1
+        elif q >= one:
+            x = one / q - one / q_clear[i]
+            s = per_metre * range_m[i] + np.sqrt(snr_variance * (x if x > zero else zero))
+            if s >= floor:
+                noisy[n_noisy], sigma[n_noisy] = i, s
+                n_noisy += 1
+    return n_lost, n_noisy
 
 
 @lru_cache(maxsize=64)

@@ -292,3 +292,36 @@ def test_compiled_bound_check_selects_the_rays_numpy_selects():
     np.testing.assert_array_equal(
         particles._below_bound_kernel(u, row, table.endless_probability), expected
     )
+
+
+def test_compiled_survivors_are_numpys(monkeypatch):
+    """Lost and noisy returns in one compiled pass: numpy's indices and float32 sigmas."""
+    pytest.importorskip("numba")
+    from sim import compiled
+
+    rng = np.random.default_rng(11)
+    n = 20000
+    source = np.where(rng.random(n) < 0.6, int(Source.GROUND), int(Source.NONE)).astype(np.uint8)
+    q_clear = np.where(source > 0, rng.uniform(0.5, 60.0, n), 0.0).astype(np.float32)
+    q_hard = (q_clear * rng.uniform(0.3, 1.0, n)).astype(np.float32)
+    q_hard[:40], q_clear[40:80] = 1.0, q_hard[40:80]  # margins exactly 1; no loss at all
+    range_m = np.where(source > 0, rng.uniform(1.0, 100.0, n), np.inf).astype(np.float32)
+    range_m[80:120] = 1.0  # with 1 mm per metre and no SNR term: sigma exactly the floor
+    win = np.sort(rng.choice(n, 3000, replace=False))
+    rays = particles._Rays(
+        rng.random(n, np.float32), range_m, range_m, source, q_clear, q_hard, q_hard, q_hard,
+        np.zeros(n, bool),
+    )  # fmt: skip
+    noises = [
+        particles.RangeNoise(per_metre=1e-3, snr_variance_m2=0.0),
+        particles.RangeNoise(per_metre=0.0, snr_variance_m2=2e-4),
+        particles.RangeNoise(per_metre=1e-4, snr_variance_m2=1e-6),
+    ]
+    fast = [particles._survivors(rays, win, noise) for noise in noises]
+    monkeypatch.setattr(compiled, "numba", None)
+    slow = [particles._survivors(rays, win, noise) for noise in noises]
+    for f, s in zip(fast, slow, strict=True):
+        for a, b in zip(f, s, strict=True):
+            np.testing.assert_array_equal(a, b)
+            assert a.dtype == b.dtype
+    assert all(0 < len(f[0]) and 0 < len(f[1]) < n for f in fast)
