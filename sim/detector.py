@@ -1175,6 +1175,7 @@ class DensityDetector:
         )
         point_candidate = np.full(len(xyz), -1, np.int32)
         point_candidate[index] = member
+        point_candidate.setflags(write=False)  # taken as it is, without a copy
         return Candidates(boxes, features, point_candidate, plane)
 
     # ------------------------------------------------------------ clusters

@@ -298,7 +298,10 @@ def merged_cloud(images: list[RangeImage]) -> PointCloud:
         )
         sensor_id[start:end] = image.sensor_id
         start = end
-    return PointCloud(xyz, intensity, ring, sensor_id, source, object_id)
+    arrays = (xyz, intensity, ring, sensor_id, source, object_id)
+    for array in arrays:
+        array.setflags(write=False)  # the cloud takes them as they are, without a copy
+    return PointCloud(*arrays)
 
 
 def _points_kernel(range_m, intensity, source, object_id, directions, origin, n_azimuth,
