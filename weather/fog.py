@@ -364,6 +364,7 @@ def transform(
     sigma = pulse_sigma(params)
     plateau = np.float32(median_fog_margin(params, cal))
 
+    is_hit = flat.source != int(Source.NONE)
     two_way = np.exp(np.float32(-2.0 * params.extinction_per_m) * flat.range_m)  # 0 for sky
     # The fog lies on the open part of the ray, in front of its first hard surface;
     # beyond the margin ``reach`` it beats the target with a negligible probability.
@@ -395,74 +396,19 @@ def transform(
     # Closer than the sensor's minimum range, the fog is not reported (the ray keeps its return).
     seen = np.flatnonzero((fog_range >= cal.min_range_m) & (fog_range < fog_end))
     fog_rays, fog_range, q_fog = fog_rays[seen], fog_range[seen], q_fog[seen]
+    won = np.zeros(n, dtype=bool)
+    won[fog_rays] = True
+    lost = np.flatnonzero(is_hit & ~won & (q_hard < 1.0))
     fog_power = q_fog * np.float32(cal.threshold_power_m2)
     fog_intensity = draws.intensity(cal, rng, fog_power, fog_range)
-    fog_returns = Returns(fog_range, fog_intensity, None, None, q_fog)
-    attenuated = cal.attenuated_intensity(flat.intensity, two_way)
-    out = _output(flat, attenuated, q_hard, fog_rays, fog_returns)
-    return Returns(*(a.reshape(returns.range_m.shape) for a in out))
 
-
-def _output(flat: Returns, attenuated, q_hard, fog_rays, fog: Returns) -> Returns:
-    """The sweep after fog, flat: fog returns on ``fog_rays``, the lost returns dropped.
-
-    Parameters
-    ----------
-    flat : Returns
-        The sweep before, flat (n,).
-    attenuated, q_hard : ndarray, shape (n,), float32
-        Every ray's intensity and margin after the two-way loss.
-    fog_rays : ndarray of intp, ascending
-        The rays whose strongest return is fog.
-    fog : Returns
-        Their range, intensity and margin (``source`` and ``object_id`` unused).
-
-    Returns
-    -------
-    Returns
-        New arrays. A return not outshone by fog whose attenuated margin
-        fell below 1 is lost; the others keep their range with the
-        attenuated intensity and margin. One compiled pass where numba is
-        installed.
-    """
-    if not compiled.enabled():
-        out = flat.copy()
-        out.intensity[...] = attenuated
-        out.margin[...] = q_hard
-        won = np.zeros(len(q_hard), dtype=bool)
-        won[fog_rays] = True
-        out.set(fog_rays, fog.range_m, fog.intensity, fog.margin, Source.FOG)
-        out.drop(np.flatnonzero((flat.source != int(Source.NONE)) & ~won & (q_hard < 1.0)))
-        return out
-    out = Returns(*(np.empty_like(a) for a in flat))
-    _output_kernel(
-        flat.range_m, flat.source, flat.object_id, attenuated, q_hard, fog_rays,
-        fog.range_m, fog.intensity, fog.margin, int(Source.FOG), *out,
-    )  # fmt: skip
+    out = returns.copy()
+    o = out.flat()
+    o.intensity[...] = cal.attenuated_intensity(flat.intensity, two_way)
+    o.margin[...] = q_hard
+    o.set(fog_rays, fog_range, fog_intensity, q_fog, Source.FOG)
+    o.drop(lost)
     return out
-
-
-@compiled.jit
-def _output_kernel(range_m, source, object_id, attenuated, q_hard, fog_rays, fog_range,
-                   fog_intensity, fog_margin, fog_source, out_range, out_intensity, out_source,
-                   out_object_id, out_margin):  # fmt: skip
-    """:func:`_output` ray by ray."""
-    f = 0
-    for i in range(len(range_m)):
-        if f < len(fog_rays) and fog_rays[f] == i:
-            out_range[i], out_intensity[i], out_margin[i] = (
-                fog_range[f],
-                fog_intensity[f],
-                fog_margin[f],
-            )
-            out_source[i], out_object_id[i] = fog_source, -1
-            f += 1
-        elif source[i] != 0 and q_hard[i] < 1.0:  # a return lost (Source.NONE is 0)
-            out_range[i], out_intensity[i], out_margin[i] = np.inf, 0.0, 0.0
-            out_source[i], out_object_id[i] = 0, -1
-        else:
-            out_range[i], out_intensity[i], out_margin[i] = range_m[i], attenuated[i], q_hard[i]
-            out_source[i], out_object_id[i] = source[i], object_id[i]
 
 
 def fog(

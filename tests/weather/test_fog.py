@@ -217,38 +217,3 @@ def test_compiled_fog_candidates_are_numpys(monkeypatch):
         np.testing.assert_array_equal(a, b)
         assert a.dtype == b.dtype
     assert 0 < len(fast[1]) < n
-
-
-def test_compiled_fog_output_is_numpys(monkeypatch):
-    """The sweep after fog in one compiled pass: numpy's arrays, lost and outshone rays included."""
-    pytest.importorskip("numba")
-    from sim import compiled
-    from weather.fog import _output
-    from weather.returns import Returns
-
-    rng = np.random.default_rng(13)
-    n = 20000
-    hit = rng.random(n) < 0.6
-    flat = Returns(
-        np.where(hit, rng.uniform(1, 100, n), np.inf).astype(np.float32),
-        np.where(hit, rng.random(n), 0.0).astype(np.float32),
-        np.where(hit, rng.integers(1, 5, n), 0).astype(np.uint8),
-        np.where(hit, rng.integers(0, 50, n), -1).astype(np.int32),
-        np.where(hit, rng.uniform(1, 30, n), 0.0).astype(np.float32),
-    )
-    q_hard = (flat.margin * rng.uniform(0.01, 1.0, n)).astype(np.float32)
-    q_hard[:50] = 1.0  # exactly at the threshold: kept
-    attenuated = (flat.intensity * rng.random(n)).astype(np.float32)
-    fog_rays = np.sort(rng.choice(n, 4000, replace=False))  # on hits (lost or not) and on misses
-    k = len(fog_rays)
-    fog = Returns(
-        rng.uniform(1, 40, k).astype(np.float32), rng.random(k).astype(np.float32), None, None,
-        rng.uniform(1, 5, k).astype(np.float32),
-    )  # fmt: skip
-    fast = _output(flat, attenuated, q_hard, fog_rays, fog)
-    monkeypatch.setattr(compiled, "numba", None)
-    slow = _output(flat, attenuated, q_hard, fog_rays, fog)
-    for name, a, b in zip(Returns._fields, fast, slow, strict=True):
-        np.testing.assert_array_equal(a, b, err_msg=name)
-        assert a.dtype == b.dtype, name
-    assert ((slow.source == 0) & hit).any()  # some returns were lost
