@@ -1395,7 +1395,7 @@ class DensityDetector:
         sensor_xy = origins[nearest, :2]
         r = np.maximum(np.hypot(los[:, 0], los[:, 1]), 1e-3)
         los_angle = np.arctan2(los[:, 1], los[:, 0])
-        beam_step = np.radians(cfg.resolution.elevation_deg) * r
+        beam_step = np.radians(res.elevation_deg) * r
         spans, visible, size = np.empty((m, 4)), np.empty((m, 3)), np.empty((m, 3))
         heading, mismatch, long_los, rel_heading = (np.empty(m) for _ in range(4))
         cls = np.empty(m, np.int64)
@@ -1613,8 +1613,9 @@ def surface_spread(xyz, height, group, counts, centre, cos_h, sin_h, size) -> np
     """
     if compiled.enabled() and len(xyz):
         out = np.empty(len(counts))
-        stride = np.maximum(1, -(-counts // SAMPLE_POINTS))
-        _surface_kernel(xyz, height, counts, stride, centre, cos_h, sin_h, size, out)
+        _surface_kernel(
+            xyz, height, counts, _sample_strides(counts), centre, cos_h, sin_h, size, out
+        )
         return out
     rel = xyz[:, :2] - _rows(centre[:, :2], group)
     u = rel[:, 0] * cos_h[group] + rel[:, 1] * sin_h[group]
@@ -1723,6 +1724,14 @@ def _anchored_centre(lo, hi, size, sensor):
     return np.where(short, anchored, mid)
 
 
+def _sample_strides(counts: np.ndarray) -> np.ndarray:
+    """Per group, the stride that keeps at most about :data:`SAMPLE_POINTS` of its points.
+
+    ``ceil(count / SAMPLE_POINTS)``, at least 1.
+    """
+    return np.maximum(1, -(-counts // SAMPLE_POINTS))
+
+
 def _group_sample(group: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Evenly strided indices keeping at most about :data:`SAMPLE_POINTS` of each group.
 
@@ -1740,7 +1749,7 @@ def _group_sample(group: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np
     group : ndarray of int, shape (k,)
         Their groups.
     """
-    stride = np.maximum(1, -(-counts // SAMPLE_POINTS))  # ceil(count / SAMPLE_POINTS)
+    stride = _sample_strides(counts)
     if compiled.enabled():
         index = np.empty(len(group), np.int64)
         index = index[: _strided_kernel(np.asarray(counts, np.int64), stride, index)]
