@@ -120,6 +120,42 @@ def table1(root: Path, rig: str, seeds=HOLDOUT_SEEDS, frames: int = TABLE1_FRAME
     return rows
 
 
+PATTERN_EDGES_M = tuple(range(0, 80, 10))
+"""Distance bins of the per-distance pattern (the paper's 10 m bins)."""
+
+PATTERN_THRESHOLDS = (0.3, 0.5, 0.7)
+
+
+def distance_pattern(
+    root: Path, rig: str, seeds=HOLDOUT_SEEDS, frames: int = TABLE1_FRAMES
+) -> list[dict]:
+    """The paper's per-distance pattern on the Table 1 frames of ``rig``: per 10 m bin,
+    the labelled cars and the Car detections scoring at least 0.3, 0.5 and 0.7 (every
+    box, duplicates and clutter included, as the paper counts them: detections against
+    ground truth, not matches), by horizontal distance from the sensor."""
+    edges = np.asarray(PATTERN_EDGES_M, dtype=float)
+    gt = np.zeros(len(edges) - 1, int)
+    det = np.zeros((len(PATTERN_THRESHOLDS), len(edges) - 1), int)
+    for s in seeds:
+        data = _dataset(root, "highway-traffic", "clear", s, frames, rig, CALIBRATION_TRAFFIC)
+        scan = data / "data"
+        labelled = load_labelled_set(scan / "label_2", data / "det", scan / "calib")
+        for truth, boxes in labelled.box_pairs(["Car"]):
+            gt += np.histogram(np.hypot(*truth.centers[:, :2].T), edges)[0]
+            d = np.hypot(*boxes.centers[:, :2].T)
+            for k, t in enumerate(PATTERN_THRESHOLDS):
+                det[k] += np.histogram(d[boxes.scores >= t], edges)[0]
+    return [
+        {
+            "from_m": int(edges[i]),
+            "to_m": int(edges[i + 1]),
+            "ground_truth": int(gt[i]),
+            "detections": {f"{t:g}": int(det[k, i]) for k, t in enumerate(PATTERN_THRESHOLDS)},
+        }
+        for i in range(len(edges) - 1)
+    ]
+
+
 def _ratio(a: int, b: int) -> float | None:
     return a / b if b else None
 
@@ -221,6 +257,7 @@ def measure(kitti_real: Path | None = None) -> dict:
             "holdout_seeds": list(HOLDOUT_SEEDS),
             "traffic": "dense, city speed (the calibration's)",
             "table1": {rig: table1(root, rig) for rig in TABLE1_RIGS},
+            "distance_pattern": {rig: distance_pattern(root, rig) for rig in TABLE1_RIGS},
             "clutter": clutter(root, CLUTTER_FRAMES),
             "kitti_real": real_kitti(kitti_real) if kitti_real else None,
         }
@@ -250,6 +287,23 @@ def format_table1(record: dict) -> str:
             cells.append(f"{_cell(row['recall'])} / {_cell(row['precision'])}")
         paper = PAPER_TABLE1["paper" if name == "paper" else float(name.split()[1])]
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {paper[0]:.3f} / {paper[1]:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def format_pattern(record: dict) -> str:
+    """Per 10 m bin and rig: labelled cars, then Car detections at 0.3 / 0.5 / 0.7."""
+    rigs = list(record.get("distance_pattern", {}))
+    if not rigs:
+        return "No per-distance pattern recorded yet: run `make docs-detector`.\n"
+    head = " | ".join(f"{TABLE1_RIGS.get(r, r)}: cars; at 0.3 / 0.5 / 0.7" for r in rigs)
+    lines = [f"| d [m] | {head} |", "|---|" + "---|" * len(rigs)]
+    for i, row in enumerate(record["distance_pattern"][rigs[0]]):
+        cells = []
+        for rig in rigs:
+            r = record["distance_pattern"][rig][i]
+            counts = " / ".join(str(v) for v in r["detections"].values())
+            cells.append(f"{r['ground_truth']}; {counts}")
+        lines.append(f"| {row['from_m']}-{row['to_m']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -318,8 +372,9 @@ def main(argv=None) -> int:
     record = measure(args.kitti_real if (args.kitti_real / "velodyne").is_dir() else None)
     Path(args.output).write_text(json.dumps(record, indent=2) + "\n")
     sys.stdout.write(
-        format_table1(record) + "\n" + format_clutter(record) + "\n" + format_kitti_real(record)
-    )
+        format_table1(record) + "\n" + format_pattern(record) + "\n" + format_clutter(record)
+        + "\n" + format_kitti_real(record)
+    )  # fmt: skip
     return 0
 
 

@@ -207,7 +207,12 @@ def detector_tables() -> str:
     """The mock detector's Table 1 and clutter tables recorded in :data:`DETECTOR`."""
     import json
 
-    from scenarios.detector_tables import format_clutter, format_kitti_real, format_table1
+    from scenarios.detector_tables import (
+        format_clutter,
+        format_kitti_real,
+        format_pattern,
+        format_table1,
+    )
 
     if not DETECTOR.is_file():
         return "No detector tables recorded yet: run `make docs-detector`.\n"
@@ -221,12 +226,18 @@ def detector_tables() -> str:
         f"{record['traffic']} traffic, held-out seeds {seeds[0]}-{seeds[-1]} x "
         f"{record['frames_per_run']} frames per rig:\n\n"
     )
+    pattern = (
+        "\nThe paper's per-distance pattern on the same frames: per 10 m bin, the labelled "
+        "cars and the Car detections scoring at least 0.3 / 0.5 / 0.7 (every box, "
+        "duplicates and clutter included):\n\n"
+    )
     clutter = (
         "\nClutter: false positives per frame on the car rig, one seed x "
         f"{record['clutter'][0]['frames']} frames of busy highway per scenario:\n\n"
     )
     return (
-        head + format_table1(record) + clutter + format_clutter(record) + "\n"
+        head + format_table1(record) + pattern + format_pattern(record) + clutter
+        + format_clutter(record) + "\n"
         + format_kitti_real(record)
     )  # fmt: skip
 

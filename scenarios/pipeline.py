@@ -52,7 +52,13 @@ from sim.control import (
     stack_preset,
     touches_ego,
 )
-from sim.detector import DensityDetector, Detections, FileDetector, default_config
+from sim.detector import (
+    DensityDetector,
+    Detections,
+    FileDetector,
+    default_config,
+    object_appearance,
+)
 from sim.export import KITTI_CLASS
 from sim.lidar import Rig, level_pose, rig_preset
 from sim.scan import SOURCE_NAMES, PointCloud, RangeImage, Source
@@ -618,9 +624,11 @@ class Pipeline:
         return boxes, np.array([a.actor_id for a in near], dtype=np.int64)
 
     def detect(self, cloud: PointCloud, index: int) -> Detections:
-        """The detector on what a detector may see of the cloud, from its stream per frame."""
+        """The detector on what a detector may see of the cloud, from its stream per frame,
+        each object keeping its appearance draw over the episode (:func:`object_appearance`)."""
         rng = stream(self.spec.seed, "detector", self.warmup_frames + index)
-        return self.detector.detect(cloud.observed(self.poses), rng, index)
+        appearance = object_appearance(self.spec.seed, cloud.object_id)
+        return self.detector.detect(cloud.observed(self.poses), rng, index, appearance)
 
     def distances(self, boxes: Boxes3D) -> np.ndarray:
         """The filter's d: horizontal distance from the rig's export origin, metres."""

@@ -61,7 +61,12 @@ One frame, top to bottom (:meth:`DensityDetector.detect`):
            - w_floating max(0, floating_m - 0.5 m)
            + w_intensity (mean_intensity - 0.3) + (noise_sigma + noise_sparse / sqrt n) e
 
-   and ``e`` standard normal from the detector's own random stream. The
+   and ``e`` standard normal from the detector's own random stream; in a
+   simulation, which knows what each point hit, ``e`` keeps its
+   ``noise_sigma`` share per object from frame to frame (the object's
+   appearance) and draws only the ``noise_sparse`` share afresh
+   (:func:`score_noise`), so a car's score does not flicker by more than
+   its sparse points explain. The
    point-count term makes the score density-aware; by default
    ``w_intensity`` is 0, so clutter cannot be told apart by an intensity cut
    that a real network would not make. Box centre, size and yaw get
@@ -70,8 +75,8 @@ One frame, top to bottom (:meth:`DensityDetector.detect`):
 
 Candidates with fewer than ``cluster.min_points`` points or a score below
 ``min_score`` are dropped, as a real detector's output threshold would.
-The default parameters come from ``adathresh calibrate`` (see
-:mod:`sim.calibrate` and ``sim/data/detector_*.json``).
+The default parameters come from ``adathresh calibrate`` on KITTI's car, one
+calibration for every rig (see :mod:`sim.calibrate` and :func:`default_config`).
 """
 
 from __future__ import annotations
@@ -80,6 +85,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.special import ndtri
 
 from adathresh.config import Config, nested, param
 from adathresh.types import Boxes3D, InputError, frozen_array
@@ -383,20 +389,23 @@ def resolution_of(sensor) -> SensorResolution:
     )
 
 
-def default_config(rig: str = "car_1x32") -> DetectorConfig:
-    """The calibrated configuration shipped for ``rig`` (``sim/data/detector_<rig>.json``).
+SHIPPED_CONFIG = DATA_DIR / "detector_car_1x64.json"
+"""The shipped calibration, made on KITTI's recording car (its ``.calibration.json`` says how)."""
 
-    For a rig without a file: the car rig's calibration with the resolution of
-    the rig's own sensor, the starting point ``adathresh calibrate --rig`` uses
-    (the score function's objective has degenerate minima far from a
-    detector that already works).
+
+def default_config(rig: str = "car_1x64") -> DetectorConfig:
+    """The shipped detector as it sees through ``rig``'s sensor.
+
+    One density model for every rig: the weights calibrated once on KITTI's
+    car (:data:`SHIPPED_CONFIG`, the paper's setting), with the angular
+    resolution of the rig's own sensor for the point count a box's
+    cross-section should give. What differs between rigs is then only what
+    their sensors see: fewer points on the HDL-32E, more where the bus's six
+    VLP-32C overlap.
     """
-    path = DATA_DIR / f"detector_{rig}.json"
-    if path.is_file():
-        return DetectorConfig.load(path)
     from sim.lidar import rig_preset
 
-    base = DetectorConfig.load(DATA_DIR / "detector_car_1x32.json")
+    base = DetectorConfig.load(SHIPPED_CONFIG)
     return base.replace(resolution=resolution_of(rig_preset(rig).sensors[0]))
 
 
@@ -1246,7 +1255,11 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------- scoring
 def score_features(
-    features: np.ndarray, config: ScoreConfig, noise: np.ndarray, shift: float = 0.0
+    features: np.ndarray,
+    config: ScoreConfig,
+    noise: np.ndarray,
+    shift: float = 0.0,
+    appearance: np.ndarray | None = None,
 ) -> np.ndarray:
     """Scores of candidates from their features (the module docstring's formula).
 
@@ -1258,6 +1271,9 @@ def score_features(
         Standard normal draws, one per candidate.
     shift : float
         Subtracted from the logit (a second proposal's ``duplicate_gap``).
+    appearance : ndarray, shape (m,), optional
+        Per candidate, its object's persistent standard normal draw
+        (:func:`score_noise`), NaN where it has none.
 
     Returns
     -------
@@ -1276,9 +1292,54 @@ def score_features(
         - config.w_grazing * np.maximum(0.0, 1.0 - 2.0 * f["facing"])
         - config.w_floating * np.maximum(0.0, f["floating_m"] - FLOATING_FREE_M)
         + config.w_intensity * (f["mean_intensity"] - 0.3)
-        + (config.noise_sigma + config.noise_sparse / np.sqrt(n)) * noise
+        + score_noise(n, config, noise, appearance)
     )
     return 0.5 * (1.0 + np.tanh(0.5 * z))
+
+
+def score_noise(
+    n: np.ndarray, config: ScoreConfig, noise: np.ndarray, appearance: np.ndarray | None = None
+) -> np.ndarray:
+    """The score's logit noise: ``(noise_sigma + noise_sparse / sqrt n) e``.
+
+    Without ``appearance``, ``e`` is this frame's draw ``noise``. With it, ``e``
+    splits the way the two terms do: ``noise_sigma`` is the object's part
+    (what makes a network find one car easier than another that gives the
+    same points: paint, shape, pose), the same in every frame;
+    ``noise_sparse / sqrt n`` is the sampling part (which of a sparse
+    object's surfaces the beams hit this frame), drawn per frame::
+
+        s = noise_sparse / sqrt(n)
+        e = (noise_sigma a + s noise) / hypot(noise_sigma, s)
+
+    ``e`` stays standard normal, so the scores' distribution over objects and
+    frames (what Table 1 counts, what the calibration fits) is the same either
+    way; only how it is shared between objects and frames differs: a car's
+    score flickers by the sampling part alone, not by all of it.
+
+    Parameters
+    ----------
+    n : ndarray, shape (m,)
+        Points per candidate.
+    config : ScoreConfig
+    noise : ndarray, shape (m,)
+        This frame's standard normal draws.
+    appearance : ndarray, shape (m,), optional
+        The candidates' objects' standard normal draws, NaN for a candidate
+        without an object (its ``e`` is then ``noise``).
+
+    Returns
+    -------
+    ndarray, shape (m,), logit units
+    """
+    sampling = config.noise_sparse / np.sqrt(n)
+    total = config.noise_sigma + sampling
+    if appearance is None:
+        return total * noise
+    known = np.isfinite(appearance)
+    shared = config.noise_sigma * np.where(known, appearance, 0.0) + sampling * noise
+    split = shared / np.maximum(np.hypot(config.noise_sigma, sampling), 1e-12)
+    return total * np.where(known, split, noise)
 
 
 def perturbed_boxes(
@@ -1310,6 +1371,63 @@ def perturbed_boxes(
     return centres, sizes, yaw
 
 
+def candidate_appearance(appearance: np.ndarray, point_candidate: np.ndarray, m: int) -> np.ndarray:
+    """Per candidate, the mean appearance draw of its points that have one (NaN: none).
+
+    Parameters
+    ----------
+    appearance : ndarray, shape (n,)
+        Per point, its object's draw, NaN for none.
+    point_candidate : ndarray, shape (n,), int
+        Per point, its candidate, -1 for none.
+    m : int
+        Candidates.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    appearance = np.asarray(appearance, dtype=np.float64)
+    if appearance.shape != point_candidate.shape:
+        raise InputError(
+            f"appearance: expected one value per point ({point_candidate.shape[0]}), "
+            f"got shape {appearance.shape}"
+        )
+    member = (point_candidate >= 0) & np.isfinite(appearance)
+    owner = point_candidate[member]
+    counts = np.bincount(owner, minlength=m)
+    sums = np.bincount(owner, weights=appearance[member], minlength=m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / counts, np.nan)
+
+
+_SPLITMIX = (0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB)
+
+
+def object_appearance(seed: int, object_id: np.ndarray) -> np.ndarray:
+    """A standard normal draw per object id, the same for the same ``(seed, id)`` in any
+    frame (a SplitMix64 hash, so no state is kept); NaN for ids below 0.
+
+    Parameters
+    ----------
+    seed : int
+    object_id : ndarray of int, shape (n,)
+
+    Returns
+    -------
+    ndarray, shape (n,), float64
+    """
+    ids = np.asarray(object_id, dtype=np.int64)
+    with np.errstate(over="ignore"):
+        z = np.uint64(seed & 0xFFFFFFFFFFFFFFFF) * np.uint64(_SPLITMIX[0]) + ids.astype(np.uint64)
+        z = z + np.uint64(_SPLITMIX[0])
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(_SPLITMIX[1])
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(_SPLITMIX[2])
+        z = z ^ (z >> np.uint64(31))
+    uniform = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    return np.where(ids >= 0, ndtri(uniform), np.nan)
+
+
 # ----------------------------------------------------------------- detector
 class DensityDetector:
     """Clusters, boxes and density-driven scores (see the module docstring).
@@ -1318,7 +1436,7 @@ class DensityDetector:
     ----------
     config : DetectorConfig, optional
         Default: the code's defaults; use :func:`default_config` for the
-        calibrated parameters of a rig.
+        calibrated detector as a rig's sensor sees.
     """
 
     def __init__(self, config: DetectorConfig | None = None):
@@ -1328,7 +1446,11 @@ class DensityDetector:
         self._class_names, self._class_sizes = self.config.templates.table()
 
     def detect(
-        self, points: SensorPoints, rng: np.random.Generator, frame_index: int = 0
+        self,
+        points: SensorPoints,
+        rng: np.random.Generator,
+        frame_index: int = 0,
+        appearance: np.ndarray | None = None,
     ) -> Detections:
         """Scored boxes for one frame.
 
@@ -1341,6 +1463,13 @@ class DensityDetector:
         frame_index : int
             Unused (the frame's points are all the detector needs); kept for
             the interface :class:`FileDetector` shares.
+        appearance : ndarray, shape (n,), optional
+            Per point, the standard normal appearance draw of the object it
+            hit (NaN: none), which a simulation keeps per object
+            (:func:`object_appearance`): a candidate's score noise then holds
+            its object's part from frame to frame (:func:`score_noise`); the
+            detector learns nothing else from it. Without it every frame's
+            noise is drawn afresh, as for a single frame.
 
         Returns
         -------
@@ -1349,18 +1478,22 @@ class DensityDetector:
         cfg = self.config
         candidates = self.candidates(points)
         m = len(candidates)
+        look = None if appearance is None else candidate_appearance(
+            appearance, candidates.point_candidate, m
+        )  # fmt: skip
         noise = rng.standard_normal((m, 7))
-        scores = score_features(candidates.features, cfg.score, noise[:, 0])
+        scores = score_features(candidates.features, cfg.score, noise[:, 0], appearance=look)
         centres, sizes, yaw = perturbed_boxes(
             candidates.boxes, candidates.features, cfg.box, noise[:, 1:]
         )
         # Each candidate's second proposal: the same box moved along its heading,
         # scoring duplicate_gap lower in the logit, with its own noise (drawn after the
-        # first proposals', which a seed therefore keeps).
+        # first proposals', which a seed therefore keeps) and its object's appearance.
         extra = rng.standard_normal((m, 2))
         second = score_features(
-            candidates.features, cfg.score, extra[:, 0], shift=cfg.score.duplicate_gap
-        )
+            candidates.features, cfg.score, extra[:, 0], shift=cfg.score.duplicate_gap,
+            appearance=look,
+        )  # fmt: skip
         step = cfg.box.duplicate_shift_m * np.where(extra[:, 1] < 0, -1.0, 1.0)
         moved = moved_along_heading(centres, yaw, step)
         kept = np.concatenate([scores, second]) >= cfg.min_score
@@ -2115,12 +2248,16 @@ class FileDetector:
         )
 
     def detect(
-        self, points: SensorPoints, rng: np.random.Generator, frame_index: int = 0
+        self,
+        points: SensorPoints,
+        rng: np.random.Generator,
+        frame_index: int = 0,
+        appearance: np.ndarray | None = None,
     ) -> Detections:
         """The file's detections for ``frame_index``; points are assigned by box containment.
 
-        ``rng`` is unused (a real network's output is fixed) and kept for the
-        common detector interface.
+        ``rng`` and ``appearance`` are unused (a real network's output is fixed)
+        and kept for the common detector interface.
         """
         boxes = self.boxes(frame_index)
         features = np.full((len(boxes), len(FEATURES)), np.nan)

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -101,18 +102,17 @@ def test_detect_bad_input(highway, tmp_path, capsys):
 
 
 def test_calibrate_moves_table1_toward_the_paper_and_writes_a_loadable_config(tmp_path, capsys):
-    # from the car rig's curve-fitted calibration on KITTI's car, 60 frames, a few hundred
-    # iterations: the four rows end much nearer the paper's than where they start
+    # from the shipped calibration made gullible and noisy, on KITTI's car, 60 frames, a
+    # few hundred iterations: the four rows end much nearer the paper's than where they start
     import numpy as np
 
     from adathresh.thresholds import PAPER
     from scenarios.calibrate import collect_sample
     from sim.calibrate import PAPER_TABLE1, rates, sample_scores
-    from sim.detector import DATA_DIR, resolution_of
-    from sim.lidar import hdl64e
+    from sim.detector import default_config
 
-    start = DetectorConfig.load(DATA_DIR / "detector_car_1x32.json")
-    start = start.replace(resolution=resolution_of(hdl64e()))
+    start = default_config("car_1x64")
+    start = start.replace(score=replace(start.score, bias=start.score.bias - 1.5, noise_sigma=0.1))
     base = tmp_path / "start.json"
     base.write_text(start.to_json())
     out = tmp_path / "det.json"

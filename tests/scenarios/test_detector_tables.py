@@ -30,3 +30,23 @@ def test_real_kitti_frames_are_reported_car_by_car():
     assert len(real["cars"]) == 5  # the six frames' labelled cars
     assert all(0.0 <= c[k] <= 1.0 for c in real["cars"] for k in ("iou_3d", "bev_iou"))
     assert format_kitti_real({"kitti_real": real}).count("\n| 0000") == 5
+
+
+def test_distance_pattern_counts_every_car_and_every_box_per_bin(tmp_path):
+    from adathresh.kitti.dataset import load_labelled_set
+    from scenarios.detector_tables import PATTERN_EDGES_M, distance_pattern, format_pattern
+
+    rows = distance_pattern(tmp_path, "car_1x32", seeds=(100,), frames=3)
+    assert [(r["from_m"], r["to_m"]) for r in rows] == list(
+        zip(PATTERN_EDGES_M[:-1], PATTERN_EDGES_M[1:], strict=True)
+    )
+    # conservation: the bins hold every labelled car and every Car box within 70 m
+    data = next(tmp_path.iterdir())
+    labelled = load_labelled_set(data / "data" / "label_2", data / "det")
+    cars = sum(int((o.type == "Car").sum()) for o in labelled.gt.values())
+    assert sum(r["ground_truth"] for r in rows) == cars > 0
+    for r in rows:  # a higher threshold keeps fewer boxes in every bin
+        counts = list(r["detections"].values())
+        assert counts == sorted(counts, reverse=True)
+    text = format_pattern({"distance_pattern": {"car_1x32": rows}})
+    assert text.count("\n| ") == len(rows) and "| 10-20 |" in text  # a line per bin

@@ -95,7 +95,7 @@ def test_score_falls_with_range_for_the_same_car():
             at_d.append(_noiseless_score(cand.features[i : i + 1])[0])
         scores.append(np.mean(at_d))
     assert np.all(np.diff(scores) < 0), scores
-    assert scores[0] > 0.6 and scores[-1] < 0.3, scores
+    assert scores[0] > 0.6 and scores[0] - scores[-1] > 0.4, scores
 
 
 def test_score_rises_with_point_count_at_fixed_range():
@@ -129,7 +129,8 @@ def test_scattered_car_sized_cluster_scores_below_a_real_car():
     scattered = DETECTOR.candidates(fake.observed(poses))
     s_real = _noiseless_score(real.features[[_only_candidate_on(real, cloud, 7)]])[0]
     s_fake = _noiseless_score(scattered.features[[_only_candidate_on(scattered, fake, 9)]])[0]
-    assert s_fake < s_real - 0.1, (s_fake, s_real)
+    # in the score's logit (the surface term's scale), by more than 0.3
+    assert np.log(s_real / (1 - s_real)) - np.log(s_fake / (1 - s_fake)) > 0.3, (s_fake, s_real)
 
 
 def test_occluded_car_scores_below_the_same_car_in_the_open():
@@ -168,7 +169,7 @@ def test_a_car_seen_by_two_rig_sensors_is_one_detection():
     assert len(assigned) > 0.9 * len(on_car)
     assert np.all(assigned == assigned[0])
     assert np.unique(cloud.sensor_id[dets.point_detection == assigned[0]]).size >= 2
-    assert len(dets) == 1
+    assert set(dets.owner.tolist()) == {0}  # one object (and perhaps its second proposal)
 
 
 def test_same_seed_same_detections_other_seed_other_scores():
@@ -491,3 +492,74 @@ def test_grid_components_number_as_scipy_ndimage_does():
             grid_components(grid), ndimage.label(grid, structure=eight)[0]
         )
     assert grid_components(u_shape).max() == 1
+
+
+# ------------------------------------------------------- score noise over frames
+def test_score_noise_keeps_its_distribution_and_splits_between_object_and_frame():
+    from sim.detector import score_noise
+
+    config = DETECTOR.config.score
+    sigma, sparse = config.noise_sigma, config.noise_sparse
+    rng = np.random.default_rng(4)
+    for n in (5.0, 30.0, 400.0):
+        points = np.full(200_000, n)
+        total = sigma + sparse / np.sqrt(n)
+        frame, objects = rng.standard_normal(points.size), rng.standard_normal(points.size)
+        # over objects and frames: the same normal as without appearance (Table 1 holds)
+        mixed = score_noise(points, config, frame, objects)
+        assert np.std(mixed) == pytest.approx(total, rel=0.01)
+        assert np.mean(mixed) == pytest.approx(0.0, abs=0.01 * total)
+        np.testing.assert_array_equal(score_noise(points, config, frame), total * frame)
+        # one object over frames: only the sampling share, total * s / hypot(sigma, s)
+        one = score_noise(points, config, frame, np.full(points.size, 0.7))
+        s = sparse / np.sqrt(n)
+        assert np.std(one) == pytest.approx(total * s / np.hypot(sigma, s), rel=0.01)
+    # a candidate without an object draws all of it per frame
+    out = score_noise(np.array([30.0]), config, np.array([1.0]), np.array([np.nan]))
+    assert out[0] == pytest.approx(sigma + sparse / np.sqrt(30.0))
+
+
+def test_object_appearance_is_one_standard_normal_per_object_and_seed():
+    from scipy import stats
+
+    from sim.detector import object_appearance
+
+    ids = np.arange(20_000)
+    a = object_appearance(3, ids)
+    np.testing.assert_array_equal(a, object_appearance(3, ids))  # no state: any frame, any order
+    np.testing.assert_array_equal(object_appearance(3, ids[::-1]), a[::-1])
+    assert stats.kstest(a, "norm").pvalue > 0.01
+    assert abs(np.corrcoef(a[:-1], a[1:])[0, 1]) < 0.03  # neighbouring ids are unrelated
+    assert abs(np.corrcoef(a, object_appearance(4, ids))[0, 1]) < 0.03  # and seeds
+    assert np.isnan(object_appearance(3, np.array([-1]))).all()
+
+
+def test_a_cars_score_flickers_by_its_sampling_share_only_when_its_appearance_is_kept():
+    from sim.detector import candidate_appearance
+
+    cloud, poses = _cloud([_car_ahead(30.0)])
+    points = cloud.observed(poses)
+    on_car = np.where(cloud.object_id == 7, 0.4, np.nan)
+    logits = {"kept": [], "fresh": []}
+    for seed in range(300):
+        for key, look in (("kept", on_car), ("fresh", None)):
+            det = DETECTOR.detect(points, np.random.default_rng(seed), appearance=look)
+            i = int(np.argmax(det.boxes.scores))
+            logits[key].append(np.log(det.boxes.scores[i] / (1 - det.boxes.scores[i])))
+    config = DETECTOR.config.score
+    cand = DETECTOR.candidates(points)
+    n = cand.features[_only_candidate_on(cand, cloud, 7), FEATURES.index("n_points")]
+    s = config.noise_sparse / np.sqrt(n)
+    total = config.noise_sigma + s
+    assert np.std(logits["fresh"]) == pytest.approx(total, rel=0.15)
+    assert np.std(logits["kept"]) == pytest.approx(total * s / np.hypot(config.noise_sigma, s),
+                                                   rel=0.15)  # fmt: skip
+    assert np.std(logits["kept"]) < 0.5 * np.std(logits["fresh"])
+    # a candidate's draw is its points' mean; none: NaN; one value per point or an error
+    cands = np.array([0, 0, 1, -1, 2])
+    np.testing.assert_array_equal(
+        candidate_appearance(np.array([1.0, 3.0, np.nan, 5.0, 2.0]), cands, 4),
+        [2.0, np.nan, 2.0, np.nan],
+    )
+    with pytest.raises(InputError, match="one value per point"):
+        candidate_appearance(np.zeros(3), cands, 3)

@@ -151,24 +151,29 @@ def test_each_detection_carries_the_face_the_sensor_sees():
     car = VehicleBox(7, EGO_X + 20.0, 0.0, 0.0, 4.5, 1.8, 1.5, 0.5)
     cloud, poses = render([car])
     det = DETECTOR.detect(cloud.observed(poses), np.random.default_rng(0))
-    assert det.near_face_m.shape == (1, 2)
-    np.testing.assert_allclose(det.near_face_m[0], [17.75, 0.0], atol=0.15)
+    assert det.near_face_m.shape == (len(det.boxes), 2)
+    best = int(np.argmax(det.boxes.scores))  # a second proposal may sit 1.5 m along the car
+    np.testing.assert_allclose(det.near_face_m[best], [17.75, 0.0], atol=0.15)
 
 
 def test_second_proposals_sit_beside_the_first_and_share_its_points():
     from dataclasses import replace
 
     config = DETECTOR.config
-    eager = DensityDetector(replace(config, score=replace(config.score, duplicate_gap=0.5)))
+
+    def with_gap(gap):
+        return DensityDetector(replace(config, score=replace(config.score, duplicate_gap=gap)))
+
+    eager, strict = with_gap(0.5), with_gap(20.0)
     car = VehicleBox(7, EGO_X + 15.0, 0.0, 0.0, 4.5, 1.8, 1.5, 0.5)
     cloud, poses = render([car])
     points = cloud.observed(poses)
-    shipped = DETECTOR.detect(points, np.random.default_rng(0))
+    single = strict.detect(points, np.random.default_rng(0))
     det = eager.detect(points, np.random.default_rng(0))
-    # the first proposal is the shipped detector's, draw for draw
-    np.testing.assert_array_equal(det.boxes.centers[0], shipped.boxes.centers[0])
-    assert det.boxes.scores[0] == shipped.boxes.scores[0]
-    assert len(shipped) == 1 and len(det) == 2  # the shipped gap leaves no duplicate here
+    # the first proposal is the one a detector without duplicates draws, draw for draw
+    np.testing.assert_array_equal(det.boxes.centers[0], single.boxes.centers[0])
+    assert det.boxes.scores[0] == single.boxes.scores[0]
+    assert len(single) == 1 and len(det) == 2  # a gap of 20 in the logit leaves none
     # the second: 1.5 m along the heading, the same size, its points the first's
     shift = det.boxes.centers[1, :2] - det.boxes.centers[0, :2]
     assert np.hypot(*shift) == pytest.approx(BoxConfig().duplicate_shift_m)
@@ -180,14 +185,15 @@ def test_second_proposals_sit_beside_the_first_and_share_its_points():
 
     assert detection_sources(det, cloud) == [("VEHICLE",), ("VEHICLE",)]
     assert detection_objects(det, cloud).tolist() == [7, 7]
-    # its score is duplicate_gap lower in the logit, on average over seeds
+    # its score is duplicate_gap lower in the logit, on average over seeds (each proposal
+    # draws its own noise, about 1.2 in the logit here: 400 seeds give the mean to 0.09)
     gaps = []
-    for seed in range(40):
+    for seed in range(400):
         d = eager.detect(points, np.random.default_rng(seed))
         if len(d) == 2:
             logit = np.log(d.boxes.scores / (1 - d.boxes.scores))
             gaps.append(logit[0] - logit[1])
-    assert np.mean(gaps) == pytest.approx(0.5, abs=0.15)
+    assert np.mean(gaps) == pytest.approx(0.5, abs=0.27)
 
 
 def test_a_second_proposal_without_its_first_holds_the_points():
