@@ -314,9 +314,10 @@ def main(argv: list[str] | None = None) -> int:
     if (args.kitti / "label_2").is_dir():
         from adathresh.atomic import write_json_atomic
         from scenarios.fidelity import replay_and_measure
+        from scenarios.formatting import significant
 
         log.info("replaying %s (about half a minute)", args.kitti)
-        write_json_atomic(FIDELITY, replay_and_measure(args.kitti))
+        write_json_atomic(FIDELITY, significant(replay_and_measure(args.kitti)))
         log.info("wrote %s", FIDELITY)
     else:
         log.warning("%s: no KITTI frames, the fidelity record stays as it is", args.kitti)

@@ -33,3 +33,21 @@ def decimal(value, digits: int = 3) -> str:
 def figure(value: float) -> str:
     """Three significant figures, without an exponent above 100 (1844, 184, 18.4, 0.184)."""
     return f"{value:.0f}" if abs(value) >= 100 else f"{value:.3g}"
+
+
+RECORD_DIGITS = 12
+"""Significant digits a docs record keeps: far beyond any figure it supports, short of the
+last bits that a library's summation order changes from run to run."""
+
+
+def significant(doc, digits: int = RECORD_DIGITS):
+    """``doc`` (JSON-like: dicts, lists, numbers, strings) with every float rounded to
+    ``digits`` significant digits, so that a record rewritten on an unchanged tree is
+    byte for byte the same."""
+    if isinstance(doc, float):
+        return float(f"{doc:.{digits}g}")
+    if isinstance(doc, dict):
+        return {k: significant(v, digits) for k, v in doc.items()}
+    if isinstance(doc, list | tuple):
+        return [significant(v, digits) for v in doc]
+    return doc

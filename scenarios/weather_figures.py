@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from adathresh.atomic import write_json_atomic
+from scenarios.formatting import significant
 from adathresh.plots import pyplot, save_figure
 from sim.scan import RangeImage, Source
 from weather import WeatherContext, apply_weather, parse_spec, place_volumes
@@ -299,8 +300,8 @@ def figure_numbers() -> dict[str, dict]:
 
 
 def write_numbers(path: Path, numbers: dict) -> Path:
-    """``<stem>.json`` beside a figure: the numbers it was drawn from."""
-    return write_json_atomic(path.with_suffix(".json"), numbers)
+    """``<stem>.json`` beside a figure: the numbers it was drawn from (to 12 digits)."""
+    return write_json_atomic(path.with_suffix(".json"), significant(numbers))
 
 
 def write_figures(out_dir: Path) -> list[Path]:

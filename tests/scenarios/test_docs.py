@@ -78,3 +78,36 @@ def test_threshold_table_is_the_paper_preset():
         "0.245",
         "0.6",
     ]
+
+
+def _wobbled(doc):
+    """``doc`` with every non-zero float moved by one unit in the last place (what another
+    summation order does to it)."""
+    import numpy as np
+
+    if isinstance(doc, float):
+        return float(np.nextafter(doc, np.inf)) if doc else doc
+    if isinstance(doc, dict):
+        return {k: _wobbled(v) for k, v in doc.items()}
+    if isinstance(doc, list | tuple):
+        return [_wobbled(v) for v in doc]
+    return doc
+
+
+def test_records_are_byte_stable_when_the_last_bits_change(numbers, tmp_path):
+    from scenarios.docs import FIDELITY
+    from scenarios.formatting import significant
+    from scenarios.weather_figures import write_numbers
+
+    # the churn `make docs` made in docs/fidelity.json on an unchanged tree
+    assert significant(0.3104964932908648) == significant(0.3104964932908649) == 0.310496493291
+    assert significant({"a": (0.4279670403722839, 3, "x")}) == {"a": [0.427967040372, 3, "x"]}
+    for stem in ("weather_fog_crossover", "weather_rain"):
+        a = write_numbers(tmp_path / "a" / f"{stem}.png", numbers[stem]).read_bytes()
+        b = write_numbers(tmp_path / "b" / f"{stem}.png", _wobbled(numbers[stem])).read_bytes()
+        assert a == b
+    # what make docs committed is already rounded (rewriting it changes nothing)
+    for path in [FIDELITY, *FIGURES.glob("*.json")]:
+        if path.is_file():
+            record = json.loads(path.read_text())
+            assert significant(record) == record, path
