@@ -253,7 +253,33 @@ def closed_loop_tables() -> str:
     return format_tables(json.loads(CLOSED_LOOP.read_text()))
 
 
+def ego_limits_table() -> str:
+    """The ego types' longitudinal limits (:data:`sim.control.EGO_LIMITS`, sources there)."""
+    from scenarios.formatting import table
+    from scenarios.pipeline import RIG_EGO_TYPE
+    from sim.control import EGO_LIMITS
+
+    header = ["ego", "forward [m/s^2]", "comfort brake", "hard brake", "maximum brake",
+              "jerk [m/s^3]", "brake build-up [m/s^3]", "dead time [s]", "rigs"]  # fmt: skip
+    rows = [
+        [
+            name,
+            f"{e.max_accel_mps2:g}",
+            f"{e.comfort_decel_mps2:g}",
+            f"{e.hard_brake_decel_mps2:g}",
+            f"{e.max_decel_mps2:g}",
+            f"{e.jerk_mps3:g}",
+            f"{e.brake_jerk_mps3:g}",
+            f"{e.delay_s:g}",
+            ", ".join(r for r, kind in RIG_EGO_TYPE.items() if kind == name),
+        ]  # fmt: skip
+        for name, e in EGO_LIMITS.items()
+    ]
+    return table(header, rows) + "\n"
+
+
 BLOCKS: dict[str, Callable[[], str]] = {
+    "ego-limits": ego_limits_table,
     "threshold-table": threshold_table,
     "timings": timings_table,
     "fidelity": fidelity_tables,

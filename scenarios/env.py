@@ -19,15 +19,26 @@ the traffic, then the next LiDAR frame is simulated, detected and filtered.
   would cover (1 at the desired speed), minus ``collision_penalty`` on a
   collision (which ends the episode) and ``hard_brake_penalty`` for every
   step whose applied deceleration reaches the ego type's hard-brake level.
-* ``info``: this frame's ``collision``, ``gap_m`` and ``ttc_s`` (true
-  values), the shadow oracle's ``oracle_accel_mps2``, the applied
-  ``accel_mps2``, and, when the episode ends, ``safety``: the episode's
-  metrics (:func:`scenarios.safety.episode_safety`) as a dict.
+* ``info``: this frame's ``time_s``, ``collision``, ``gap_m`` and ``ttc_s``
+  (the true bumper gap to the vehicle ahead in the ego's path and the time to
+  collision with it, ``inf`` when there is none or it is not closing), the
+  shadow oracle's command for this frame ``oracle_accel_mps2`` (what a
+  planner on ground truth would do now), the acceleration applied in the
+  step that led here ``accel_mps2`` (0 at reset), and, when the episode ends,
+  ``safety``: the episode's metrics
+  (:func:`scenarios.safety.episode_safety`) as a dict.
+* Episode length: ``duration_s`` at 10 Hz, ``duration_s / 0.1 - 1`` steps,
+  after which the environment truncates itself. It is registered with the
+  default's ``max_episode_steps`` (:data:`MAX_EPISODE_STEPS`, 199); with
+  another ``duration_s``, pass ``max_episode_steps`` to ``gymnasium.make``
+  too, or the shorter of the two ends the episode.
 
 Registered on import as ``AdaThreshLidar-v0``; ``gymnasium.make
-("scenarios.env:AdaThreshLidar-v0")`` imports it. The environment is
-deterministic for a seed: :meth:`reset` with the same seed gives the same
-episode.
+("scenarios.env:AdaThreshLidar-v0")`` imports it. Every argument is
+checked when the environment is made (an unknown weather, filter or
+situation raises :class:`adathresh.types.InputError` from ``make``, not
+from ``reset``). The environment is deterministic for a seed: :meth:`reset`
+with the same seed gives the same episode.
 """
 
 from __future__ import annotations
@@ -53,6 +64,11 @@ _DETECTION_COLUMNS = 8
 
 #: Bound of every observation value (metres, m/s): far beyond any sensor's range.
 OBS_LIMIT = 1e4
+
+DEFAULT_DURATION_S = 20.0
+
+MAX_EPISODE_STEPS = round(DEFAULT_DURATION_S / FRAME_PERIOD_S) - 1
+"""Steps of an episode of the default duration (the registered ``max_episode_steps``)."""
 
 
 class AdaThreshLidarEnv(gymnasium.Env):
@@ -86,7 +102,7 @@ class AdaThreshLidarEnv(gymnasium.Env):
         weather: str = "clear",
         rig: str = "car_1x32",
         filter: str = "paper",
-        duration_s: float = 20.0,
+        duration_s: float = DEFAULT_DURATION_S,
         speed_mps: float = 25.0,
         observation: str = "detections",
         max_detections: int = 32,
@@ -137,21 +153,22 @@ class AdaThreshLidarEnv(gymnasium.Env):
         self._trace: list[TraceFrame] = []
         self._state, self._memory = self._pipeline.start()
         self._frame, self._memory = self._pipeline.perceive(0, self._state, self._memory)
-        return self._observation(self._frame), self._info(self._frame, None, 0.0)
+        self._truth_plan, self._memory = self._oracle(self._frame)
+        return self._observation(self._frame), self._info(self._frame, 0.0)
 
     def step(self, action):
         if self._pipeline is None:
             raise RuntimeError("AdaThreshLidarEnv: call reset() first")
         command = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0],
                                 self.action_space.low[0], self.action_space.high[0]))  # fmt: skip
-        p, frame = self._pipeline, self._frame
-        oracle, self._memory = self._oracle(frame)
+        p, frame, oracle = self._pipeline, self._frame, self._truth_plan
         agent = Plan(command, False, -1, math.inf, math.inf)  # the agent's command, no cause
         accel, self._memory = p.act(agent, self._memory)
         self._trace.append(trace_frame(replace(frame, plan=agent, oracle=oracle, accel_mps2=accel)))
         self._state = p.traffic.step(accel)
         self._index += 1
         self._frame, self._memory = p.perceive(self._index, self._state, self._memory)
+        self._truth_plan, self._memory = self._oracle(self._frame)
         moved = max(self._state.ego.speed_mps, 0.0) * FRAME_PERIOD_S
         reward = moved / (self.speed_mps * FRAME_PERIOD_S) if self.speed_mps > 0 else 0.0
         if accel <= -self.limits.hard_brake_decel_mps2:
@@ -160,7 +177,7 @@ class AdaThreshLidarEnv(gymnasium.Env):
         if terminated:
             reward -= self.collision_penalty
         truncated = not terminated and self._index >= self._frames - 1
-        info = self._info(self._frame, oracle, accel)
+        info = self._info(self._frame, accel)
         if terminated or truncated:
             info["safety"] = self._safety()
         return self._observation(self._frame), float(reward), terminated, truncated, info
@@ -189,12 +206,15 @@ class AdaThreshLidarEnv(gymnasium.Env):
         rows = np.column_stack([b.centers, b.sizes, b.yaw, b.scores])[order]
         return _padded("detections", rows[: self.max_detections], self.max_detections, speed)
 
-    def _info(self, frame: Frame, oracle, accel: float) -> dict:
+    def _info(self, frame: Frame, accel: float) -> dict:
+        truth = self._truth_plan  # the oracle's plan on this frame's ground truth
         return {
             "collision": frame.collision,
             "time_s": frame.state.time_s,
+            "gap_m": truth.gap_m,
+            "ttc_s": truth.ttc_s,
             "accel_mps2": accel,
-            "oracle_accel_mps2": None if oracle is None else oracle.accel_mps2,
+            "oracle_accel_mps2": truth.accel_mps2,
         }
 
     def _safety(self) -> dict:
@@ -212,4 +232,4 @@ def _padded(name: str, rows: np.ndarray, size: int, speed: np.ndarray) -> dict:
     return {name: out, "mask": mask, "ego_speed_mps": speed}
 
 
-gymnasium.register(ENV_ID, entry_point=AdaThreshLidarEnv)
+gymnasium.register(ENV_ID, entry_point=AdaThreshLidarEnv, max_episode_steps=MAX_EPISODE_STEPS)

@@ -38,7 +38,8 @@ from scipy import stats
 from adathresh.atomic import write_json_atomic
 from adathresh.types import InputError
 from scenarios.catalog import Catalog, CatalogEntry, load_catalog
-from scenarios.closed_loop import run_episodes
+from scenarios.closed_loop import run_episodes, run_key
+from scenarios.pipeline import ORACLE
 from scenarios.records import EpisodeRecord
 
 #: Filters the matrix runs unless told otherwise.
@@ -98,11 +99,18 @@ class Case:
 
 
 def cases(
-    catalog: Catalog | None = None, filters: Sequence[str] = DEFAULT_FILTERS, full: bool = False
+    catalog: Catalog | None = None,
+    filters: Sequence[str] = DEFAULT_FILTERS,
+    full: bool = False,
+    scenarios: Sequence[str] | None = None,
 ) -> list[Case]:
-    """The matrix: the smoke scenarios (every scenario with ``full``) x ``filters``."""
+    """The matrix: the smoke scenarios (every scenario with ``full``, or the catalogue ids
+    ``scenarios``) x ``filters``."""
     catalog = load_catalog() if catalog is None else catalog
-    entries = list(catalog) if full else catalog.smoke()
+    if scenarios:
+        entries = [catalog.get(name) for name in scenarios]
+    else:
+        entries = list(catalog) if full else catalog.smoke()
     return [Case(e, f, full) for e in entries for f in filters]
 
 
@@ -176,17 +184,45 @@ def violations_of(records: Sequence[EpisodeRecord], oracle: Sequence[EpisodeReco
 
 @functools.cache
 def _oracle_records(entry: CatalogEntry, full: bool) -> tuple[EpisodeRecord, ...]:
-    return tuple(run_episodes(entry.specs(["oracle"], smoke=not full)))
+    return tuple(run_episodes(entry.specs([ORACLE], smoke=not full)))
 
 
 def run_case(case: Case, workers: int = 1) -> CaseResult:
     """Run a case's episodes and its oracle's (cached per scenario within a process)."""
     records = run_episodes(case.specs(), workers=workers)
-    oracle = list(_oracle_records(case.entry, case.full))
+    return case_result(case, records, list(_oracle_records(case.entry, case.full)))
+
+
+def case_result(
+    case: Case, records: Sequence[EpisodeRecord], oracle: Sequence[EpisodeRecord]
+) -> CaseResult:
+    """A case's metrics and broken invariants from its records and its oracle's."""
     errors = [f"seed {r.seed}: {r.error}" for r in [*records, *oracle] if not r.ran]
     return CaseResult(
         case.id, metrics_of(records), violations_of(records, oracle), [*records, *oracle], errors
     )
+
+
+def matrix_specs(matrix: Sequence[Case]) -> list:
+    """Every episode of the matrix once: each case's, and each scenario's oracle episodes
+    after its first case (one oracle run serves every filter of a scenario)."""
+    out, seen = [], set()
+    for case in matrix:
+        for spec in [*case.specs(), *case.specs(ORACLE)]:
+            if run_key(spec) not in seen:
+                seen.add(run_key(spec))
+                out.append(spec)
+    return out
+
+
+def case_results(matrix: Sequence[Case], records: Sequence[EpisodeRecord]) -> list[CaseResult]:
+    """Each case's result from the records of a whole matrix run (:func:`matrix_specs`)."""
+    by_key = {run_key(r): r for r in records}
+
+    def of(specs):
+        return [by_key[run_key(s)] for s in specs if run_key(s) in by_key]
+
+    return [case_result(c, of(c.specs()), of(c.specs(ORACLE))) for c in matrix]
 
 
 # --------------------------------------------------------------------- golden

@@ -184,6 +184,11 @@ class EpisodeSpec:
             if not isinstance(value, kind[name]) and not (name == "tracker" and value is None):
                 raise InputError(f"{name}: expected a {kind[name].__name__}")
         stack_preset(self.stack)
+        # what the pipeline parses, parsed once here: a bad spec fails where it is made
+        parse_spec(self.weather)
+        if self.filter != ORACLE:
+            resolve_params(self.filter)
+        make_scenario(self.situation, **dict(self.situation_params))
 
     @property
     def frames(self) -> int:

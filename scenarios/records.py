@@ -242,20 +242,3 @@ AMOUNTS = (
     "fp_per_frame",
 )
 """The non-negative real metrics of a record."""
-
-
-def episode_key(record: EpisodeRecord) -> tuple:
-    """What names an episode: scenario, weather, rig, stack, filter and seed."""
-    return (record.scenario, record.weather, record.rig, record.stack, record.filter, record.seed)
-
-
-def unique_episodes(records) -> list[EpisodeRecord]:
-    """``records`` without repeats of an episode (the first kept): the matrix runs each
-    scenario's oracle episodes once and hands them to every filter's case."""
-    seen, out = set(), []
-    for record in records:
-        key = episode_key(record)
-        if key not in seen:
-            seen.add(key)
-            out.append(record)
-    return out

@@ -130,6 +130,52 @@ def output_option(p: argparse.ArgumentParser, kind: str, metavar: str, **kwargs)
     p.set_defaults(output_kind=kind)
 
 
+class _Resume(argparse.Action):
+    """``--resume``: the output directory exists on purpose, so its check is not made."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=False, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        namespace.resume = True
+        namespace.output_kind = None
+
+
+def resume_option(p: argparse.ArgumentParser, what: str) -> None:
+    """``--resume``: finish an interrupted ``what`` in ``-o`` (records kept, none twice)."""
+    p.add_argument(
+        "--resume",
+        action=_Resume,
+        help=f"finish an interrupted {what} in -o: its finished records are kept, only the "
+        "episodes without one run",
+    )
+
+
+def backend_options(p) -> None:
+    """``--backend``, ``--address``, ``--workers``."""
+    from scenarios.backends import BACKENDS
+
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local worker processes, or a Ray cluster (the ray extra)",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="Ray cluster address (ray://HOST:10001, auto); without it a local Ray instance "
+        "of --workers CPUs is started",
+    )
+    p.add_argument("--workers", type=count, default=1, help="worker processes (or local Ray CPUs)")
+
+
+def backend(args):
+    from scenarios.backends import Backend
+
+    return Backend(args.backend, args.workers, args.address)
+
+
 def progress(args, label: str, unit: str = "items"):
     """The command's progress reporter (see :mod:`scenarios.progress`); ``--quiet`` silences it."""
     from scenarios.progress import Progress

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from scenarios.cli.common import count, output_option, progress, seeds
+from scenarios.cli.common import count, output_option, progress, resume_option, seeds
 
 NAME = "run"
 HELP = "closed-loop episodes: the filtered detections drive the ego; brakes per 1000 km"
@@ -109,6 +109,7 @@ def add_arguments(p) -> None:
         "scored boxes (frames/<episode>/; not for the oracle, which senses nothing)",
     )
     p.add_argument("--workers", type=count, default=1, help="worker processes")
+    resume_option(p, "run")
     output_option(p, "dir", "OUTDIR")
 
 
@@ -181,6 +182,7 @@ def run(args) -> int:
         details=args.details,
         frames=args.frames_out,
         reference=reference,
+        resume=getattr(args, "resume", False),
     )
     print(format_summary(groups, comparisons))
     failed = [r for r in records if not r.ran]

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import sys
 
-from scenarios.cli.common import count, fraction, output_option, progress, seed
-from scenarios.cli.sweep import backend, backend_options
+from scenarios.cli.common import (
+    backend,
+    backend_options,
+    count,
+    fraction,
+    output_option,
+    progress,
+    seed,
+)
 
 NAME = "search"
 HELP = (

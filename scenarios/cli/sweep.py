@@ -2,27 +2,24 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from scenarios.cli.common import count, output_option, progress, seed, seeds
+from scenarios.cli.common import (
+    backend,
+    backend_options,
+    count,
+    output_option,
+    progress,
+    resume_option,
+    seed,
+    seeds,
+)
 
 NAME = "sweep"
 HELP = (
     "sweep filter parameters and weather severities (grid, Sobol', Latin hypercube); "
     "phantom vs missed brakes per weather with intervals, and the Pareto front"
 )
-
-
-class _Resume(argparse.Action):
-    """``--resume``: the output directory exists on purpose, so its check is not made."""
-
-    def __init__(self, option_strings, dest, **kwargs):
-        super().__init__(option_strings, dest, nargs=0, default=False, **kwargs)
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        namespace.resume = True
-        namespace.output_kind = None
 
 
 def scenario_options(p) -> None:
@@ -41,31 +38,6 @@ def scenario_options(p) -> None:
     p.add_argument(
         "--duration-s", type=float, help="simulated seconds per episode (default: each scenario's)"
     )
-
-
-def backend_options(p) -> None:
-    """``--backend``, ``--address``, ``--workers``."""
-    from scenarios.backends import BACKENDS
-
-    p.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        default="local",
-        help="local worker processes, or a Ray cluster (the ray extra)",
-    )
-    p.add_argument(
-        "--address",
-        metavar="ADDR",
-        help="Ray cluster address (ray://HOST:10001, auto); without it a local Ray instance "
-        "of --workers CPUs is started",
-    )
-    p.add_argument("--workers", type=count, default=1, help="worker processes (or local Ray CPUs)")
-
-
-def backend(args):
-    from scenarios.backends import Backend
-
-    return Backend(args.backend, args.workers, args.address)
 
 
 def entries(args) -> list:
@@ -130,11 +102,7 @@ def add_arguments(p) -> None:
         help="also write each episode's detections and events (details/) for `adathresh report`",
     )
     backend_options(p)
-    p.add_argument(
-        "--resume",
-        action=_Resume,
-        help="finish an interrupted sweep in -o: its records are kept, only missing runs run",
-    )
+    resume_option(p, "sweep")
     output_option(p, "dir", "DIR")
 
 

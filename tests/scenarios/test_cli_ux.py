@@ -450,3 +450,69 @@ def test_unknown_classes_warn_in_every_command_that_takes_them(capsys, dataset, 
         capsys, "fit", "--det", dataset / "det", "--classes", "Kar,Car", "-o", tmp_path / "p.json"
     )
     assert code == 0 and "unknown class name(s) 'Kar'" in err
+
+
+# --------------------------------------------------------------------- matrix
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--filter", "single:2"], "must lie in [0, 1]"),
+        (["--filter", "nope.json"], "neither a preset"),
+        (["--scenario", "fog-25m-highwya-car"], "did you mean fog-25m-highway-car"),
+        (["--backend", "ray"], "ray"),
+    ],
+)
+def test_matrix_rejects_a_bad_filter_or_scenario_before_any_output(tmp_path, capsys, argv, match):
+    import importlib.util
+
+    if argv[0] == "--backend" and importlib.util.find_spec("ray") is not None:
+        pytest.skip("Ray is installed")
+    one_line_error(capsys, "matrix", *argv, "-o", tmp_path / "m", match=match)
+    assert not (tmp_path / "m").exists()
+
+
+def test_matrix_writes_a_run_directory_that_report_reads_and_resume_finishes(tmp_path, capsys):
+    from scenarios.closed_loop import read_records, records_without_wall
+    from scenarios.manifest import read_manifest
+
+    out = tmp_path / "m"
+    argv = ["matrix", "--scenario", "cut-in-car", "--filter", "paper", "-q", "-o", out]
+    code, text, err = run(capsys, *argv)
+    assert code == 0, err
+    assert "cut-in-car-paper: ok" in text
+    manifest = read_manifest(out, "matrix")
+    assert {e["filter"] for e in manifest["parameters"]["episodes"]} == {"paper", "oracle"}
+    complete = read_records(out / "records.jsonl")
+    assert len(complete) == 2 and json.loads((out / "matrix.json").read_text())["cases"]
+    code, _, err = run(capsys, "report", out, "-o", tmp_path / "report.html")
+    assert code == 0, err
+    # a run killed after its first record: --resume runs the other only, none twice
+    lines = (out / "records.jsonl").read_text().splitlines(keepends=True)
+    (out / "records.jsonl").write_text(lines[0] + lines[1][:20])  # the second cut short
+    code, text, err = run(capsys, *argv[:-2], "--resume", "-o", out)
+    assert code == 0, err
+    assert records_without_wall(read_records(out / "records.jsonl")) == records_without_wall(
+        complete
+    )
+
+
+def test_run_resumes_an_interrupted_directory_with_no_episode_lost_or_repeated(tmp_path, capsys):
+    from scenarios.closed_loop import read_records, records_without_wall
+
+    out = tmp_path / "r"
+    argv = ["run", "--scenario", "stopped-car", "--duration-s", "1", "--seeds", "0-1", "-q"]
+    assert run(capsys, *argv, "-o", out)[0] == 0
+    complete = read_records(out / "records.jsonl")
+    assert len(complete) == 4  # two seeds, paper and the oracle
+    lines = (out / "records.jsonl").read_text().splitlines(keepends=True)
+    (out / "records.jsonl").write_text("".join(lines[:2]) + lines[2][:30])
+    code, _, err = run(capsys, *argv, "--resume", "-o", out)
+    assert code == 0, err
+    resumed = (out / "records.jsonl").read_text().splitlines(keepends=True)
+    assert resumed[:2] == lines[:2]  # kept, not run again
+    assert records_without_wall(read_records(out / "records.jsonl")) == records_without_wall(
+        complete
+    )
+    # another run's directory is not resumed into
+    other = [a if a != "0-1" else "0" for a in argv]
+    one_line_error(capsys, *other, "--resume", "-o", out, match="another run")

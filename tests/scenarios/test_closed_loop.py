@@ -1,12 +1,14 @@
 """The closed loop: episodes, records, determinism, parallel runs, the run command, the env."""
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from scenarios.closed_loop import read_records, records_without_wall, run_episode, run_episodes
+from scenarios.docs import README
 from scenarios.pipeline import EpisodeSpec, Pipeline
 from sim.streams import stream
 from sim.traffic import TrafficConfig
@@ -213,6 +215,39 @@ def test_gymnasium_environment_passes_the_checker_and_is_deterministic():
         assert reward <= 1.0 + 1e-9
     # the stopped car 60 m ahead is in view and kept by the paper filter at some point
     assert any(obs["mask"].any() for obs, *_ in steps) or first["mask"].any()
+    # info: the true gap and TTC to it, closing at 25 m/s (the gap 2.5 m shorter per frame,
+    # less what the agent's -1 m/s^2 takes off), and the oracle's command for this frame
+    _, info = env.reset(seed=7)
+    infos = [info] + [step[-1] for step in steps]
+    gaps = np.array([i["gap_m"] for i in infos])
+    assert 50.0 < gaps[0] < 60.0 and np.all(np.diff(gaps) < -2.3) and np.all(np.diff(gaps) > -2.6)
+    assert all(i["ttc_s"] == pytest.approx(i["gap_m"] / 25.0, rel=0.1) for i in infos)
+    assert all(np.isfinite(i["oracle_accel_mps2"]) for i in infos)
+
+
+def test_gymnasium_environment_is_registered_as_the_readme_says():
+    gymnasium = pytest.importorskip("gymnasium")
+    from adathresh.types import InputError
+    from scenarios.env import MAX_EPISODE_STEPS
+    from sim.control import EGO_LIMITS
+
+    env = gymnasium.make("AdaThreshLidar-v0")
+    assert env.spec.max_episode_steps == MAX_EPISODE_STEPS == 199
+    # a bad spec fails at make, not at reset
+    for bad in ({"weather": "fog:visibility_m=-1"}, {"filter": "single:2"}, {"situation": "x"}):
+        with pytest.raises(InputError):
+            gymnasium.make("AdaThreshLidar-v0", **bad)
+    # action bounds are the rig's limits, and the README quotes them
+    readme = README.read_text()
+    for rig, kind in (("car_1x32", "car"), ("bus_6x32", "bus")):
+        space = gymnasium.make("AdaThreshLidar-v0", rig=rig).action_space
+        limits = EGO_LIMITS[kind]
+        assert (space.low[0], space.high[0]) == (
+            pytest.approx(-limits.max_decel_mps2),
+            pytest.approx(limits.max_accel_mps2),
+        )
+        assert re.search(rf"\| {kind} \|\s+{limits.max_accel_mps2:g} \|", readme)
+        assert f"{kind} -{limits.max_decel_mps2:g} to {limits.max_accel_mps2:g}" in readme
 
 
 def test_demo_compares_the_filters_per_weather(tmp_path, capsys):

@@ -2,7 +2,6 @@
 intervals, the oracle floor first, paired comparisons, and the printed tables."""
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -140,17 +139,26 @@ def test_the_tables_show_the_floor_causes_grades_and_the_exposure_needed():
     assert "no oracle-driven row" in format_summary(aggregate(records[:8]))
 
 
-def test_the_matrix_oracle_episodes_count_once_however_many_filters_share_them():
-    from scenarios.records import unique_episodes
+def test_the_matrix_runs_each_oracle_episode_once_however_many_filters_share_it():
+    from scenarios.closed_loop import run_key
+    from scenarios.matrix import case_results, cases, matrix_specs
 
-    oracle = [record(make_trace(400), seed=s, filter="oracle") for s in (0, 1)]
-    paper = [record(make_trace(400), seed=s, filter="paper") for s in (0, 1)]
-    single = [replace(r, filter="single:0.5") for r in paper]
-    # what two matrix cases hand over: each its episodes, then the scenario's oracle's
-    merged = unique_episodes([*paper, *oracle, *single, *oracle])
-    assert len(merged) == 6 and merged[:4] == [*paper, *oracle]
-    groups = {g.filter: g for g in aggregate(merged)}
-    assert groups["oracle"].episodes == 2
-    assert groups["oracle"].distance_km == pytest.approx(2 * oracle[0].distance_km)
-    # another seed or stack is another episode
-    assert len(unique_episodes([oracle[0], replace(oracle[0], stack="raw")])) == 2
+    matrix = cases(filters=["paper", "single:0.5"])
+    specs = matrix_specs(matrix)
+    seeds = {c.entry.id: len(c.specs()) for c in matrix}
+    # two filters and the oracle per scenario, each episode once
+    assert len(specs) == 3 * sum(seeds.values())
+    assert len({run_key(s) for s in specs}) == len(specs)
+    assert sum(s.filter == "oracle" for s in specs) == sum(seeds.values())
+    # each case gets its episodes and its scenario's oracle episodes, from one record each
+    records = [record(make_trace(40), seed=s.seed, filter=s.filter, scenario=s.scenario,
+                      weather=s.weather, rig=s.rig) for s in specs]  # fmt: skip
+    results = case_results(matrix, records)
+    assert [r.id for r in results] == [c.id for c in matrix]
+    for case, result in zip(matrix, results, strict=True):
+        n = seeds[case.entry.id]
+        assert result.metrics["episodes"] == n and len(result.records) == 2 * n
+        assert {r.filter for r in result.records} == {case.filter, "oracle"}
+    # and the summary counts each oracle episode once
+    oracle_rows = [g for g in aggregate(records) if g.filter == "oracle"]
+    assert {g.scenario: g.episodes for g in oracle_rows} == seeds
