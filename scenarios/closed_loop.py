@@ -590,6 +590,25 @@ def finished_records(out_dir: Path, what: str, parameters: dict) -> list[Episode
     return read_records(path)
 
 
+def episodes_from_manifest(manifest: dict) -> tuple[list[EpisodeSpec], str | None]:
+    """The episodes a ``run``, ``sweep`` or ``matrix`` manifest records, and its reference
+    filter (None when it compared none): what ``run --from`` runs again."""
+    from scenarios.manifest import config_from_dict
+
+    params = manifest["parameters"]
+    episodes = params.get("episodes") if isinstance(params, dict) else None
+    if not isinstance(episodes, list) or not episodes:
+        raise InputError(
+            f"manifest of `{manifest['what']}`: records no episodes (a manifest of run, sweep "
+            "or matrix does)"
+        )
+    specs = [
+        config_from_dict(EpisodeSpec, e, f"parameters.episodes[{i}]")
+        for i, e in enumerate(episodes)
+    ]
+    return specs, params.get("reference")
+
+
 def run_to_directory(
     specs: Sequence[EpisodeSpec],
     out_dir: str | os.PathLike,
@@ -627,7 +646,7 @@ def run_to_directory(
     from scenarios.manifest import config_to_dict, make_manifest, write_manifest
 
     out = Path(out_dir)
-    parameters = {"episodes": [config_to_dict(s) for s in specs]}
+    parameters = {"episodes": [config_to_dict(s) for s in specs], "reference": reference}
     records_path = out / "records.jsonl"
     keys = [run_key(s) for s in specs]
     if len(set(keys)) != len(keys):

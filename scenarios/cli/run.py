@@ -10,11 +10,27 @@ NAME = "run"
 HELP = "closed-loop episodes: the filtered detections drive the ego; brakes per 1000 km"
 
 
+#: The options that choose episodes, with their defaults: ``--from`` takes them all from a
+#: manifest instead.
+EPISODE_OPTIONS = {
+    "scenario": "highway-traffic", "param": None, "filter": None, "seeds": None, "rig": None,
+    "weather": None, "detector": "mock", "duration_s": None, "speed_mps": None, "lanes": None,
+    "vehicles": None, "stack": "production", "confirm": None, "reference": None,
+}  # fmt: skip
+
+
 def add_arguments(p) -> None:
     from scenarios.cli.scenarios import catalog_option
     from sim.lidar import RIGS
     from sim.traffic import SCENARIO_NAMES, TrafficConfig
 
+    p.add_argument(
+        "--from",
+        dest="manifest",
+        metavar="MANIFEST",
+        help="run the episodes of a run, sweep or matrix directory again (its manifest.json or "
+        "the directory), bit for bit; takes every episode option from it",
+    )
     p.add_argument(
         "--scenario",
         default="highway-traffic",
@@ -143,13 +159,37 @@ def scenario_entry(args, catalog):
 
 
 def run(args) -> int:
+    from scenarios.closed_loop import run_to_directory
+    from scenarios.summary import format_summary
+
+    specs, reference = _from_manifest(args) if args.manifest else _episodes(args)
+    records, groups, comparisons = run_to_directory(
+        specs,
+        args.output,
+        "run",
+        args.workers,
+        progress(args, "running", "episodes"),
+        sys.argv,
+        details=args.details,
+        frames=args.frames_out,
+        reference=reference,
+        resume=getattr(args, "resume", False),
+    )
+    print(format_summary(groups, comparisons))
+    failed = [r for r in records if not r.ran]
+    for r in failed:
+        print(f"episode {r.filter} seed {r.seed} failed: {r.error}", file=sys.stderr)
+    print(f"wrote {len(records)} records -> {args.output}/records.jsonl")
+    return 1 if failed and len(failed) == len(records) else 0
+
+
+def _episodes(args):
+    """The episodes the options choose, every filter with the oracle beside it."""
     from dataclasses import replace
 
     from adathresh.types import InputError
     from scenarios.cli.scenarios import load
-    from scenarios.closed_loop import run_to_directory
     from scenarios.pipeline import ORACLE, Pipeline
-    from scenarios.summary import format_summary
     from sim.control import stack_preset
 
     tracker = None
@@ -171,22 +211,26 @@ def run(args) -> int:
     # Build every stage once before anything runs: a bad name is an error now.
     for f in filters:
         Pipeline(specs[filters.index(f) * len(entry.seeds)])
+    return specs, reference
 
-    records, groups, comparisons = run_to_directory(
-        specs,
-        args.output,
-        "run",
-        args.workers,
-        progress(args, "running", "episodes"),
-        sys.argv,
-        details=args.details,
-        frames=args.frames_out,
-        reference=reference,
-        resume=getattr(args, "resume", False),
-    )
-    print(format_summary(groups, comparisons))
-    failed = [r for r in records if not r.ran]
-    for r in failed:
-        print(f"episode {r.filter} seed {r.seed} failed: {r.error}", file=sys.stderr)
-    print(f"wrote {len(records)} records -> {args.output}/records.jsonl")
-    return 1 if failed and len(failed) == len(records) else 0
+
+def _from_manifest(args):
+    """The episodes and reference filter a manifest records (``--from``)."""
+    from adathresh.types import InputError
+    from scenarios.cli.common import warn
+    from scenarios.closed_loop import episodes_from_manifest
+    from scenarios.manifest import provenance_differences, read_manifest
+
+    typed = [
+        "--" + name.replace("_", "-")
+        for name, default in EPISODE_OPTIONS.items()
+        if getattr(args, name) != default
+    ]
+    if typed:
+        raise InputError(
+            f"--from takes every episode option from the manifest; drop {', '.join(typed)}"
+        )
+    manifest = read_manifest(args.manifest)
+    for line in provenance_differences(manifest):
+        warn(args, f"not the installation that wrote {args.manifest}, results may differ: {line}")
+    return episodes_from_manifest(manifest)

@@ -516,3 +516,29 @@ def test_run_resumes_an_interrupted_directory_with_no_episode_lost_or_repeated(t
     # another run's directory is not resumed into
     other = [a if a != "0-1" else "0" for a in argv]
     one_line_error(capsys, *other, "--resume", "-o", out, match="another run")
+
+
+def test_run_from_a_manifest_reruns_a_run_or_a_matrix_bit_for_bit(tmp_path, capsys):
+    from scenarios.closed_loop import read_records, records_without_wall
+
+    first, again = tmp_path / "first", tmp_path / "again"
+    argv = ["run", "--scenario", "cut-in", "--duration-s", "1", "--filter", "single:0.5",
+            "--filter", "paper", "--seeds", "1", "-q"]  # fmt: skip
+    assert run(capsys, *argv, "-o", first)[0] == 0
+    code, text, err = run(capsys, "run", "--from", first / "manifest.json", "-q", "-o", again)
+    assert code == 0, err
+    assert records_without_wall(read_records(again / "records.jsonl")) == records_without_wall(
+        read_records(first / "records.jsonl")
+    )
+    # the comparison against the reference filter comes back too
+    summary = [json.loads((d / "summary.json").read_text()) for d in (first, again)]
+    assert summary[0]["comparisons"] == summary[1]["comparisons"] != []
+    one_line_error(capsys, "run", "--from", first, "--filter", "paper", "-o", tmp_path / "x",
+                   match="drop --filter")  # fmt: skip
+    matrix = tmp_path / "matrix"
+    assert run(capsys, "matrix", "--scenario", "cut-in-car", "--filter", "paper", "-q",
+               "-o", matrix)[0] == 0  # fmt: skip
+    assert run(capsys, "run", "--from", matrix, "-q", "-o", tmp_path / "m2")[0] == 0
+    assert records_without_wall(read_records(tmp_path / "m2" / "records.jsonl")) == (
+        records_without_wall(read_records(matrix / "records.jsonl"))
+    )
