@@ -114,9 +114,17 @@ def test_stage_streams_are_keyed_by_name_not_position():
     np.testing.assert_array_equal(
         a._sensor_rngs[0].standard_normal(5), b._sensor_rngs[0].standard_normal(5)
     )
-    np.testing.assert_array_equal(
-        stream(0, "detector", 4).random(3), stream(0, "detector", 4).random(3)
-    )
+    # the detector's draws for a frame: the same boxes and scores with or without fog
+    from sim.scene import VehicleBox
+    from tests.sim.frames import EGO_X, render
+
+    cloud, _ = render([VehicleBox(7, EGO_X + 25.0, 0.0, 0.0, 4.5, 1.8, 1.5, 0.5)])
+    clear, foggy = a.detect(cloud, 4), b.detect(cloud, 4)
+    assert len(clear.boxes) > 0
+    np.testing.assert_array_equal(clear.boxes.scores, foggy.boxes.scores)
+    np.testing.assert_array_equal(clear.boxes.centers, foggy.boxes.centers)
+    # and another frame draws afresh, from its own stream
+    assert not np.array_equal(a.detect(cloud, 5).boxes.centers, clear.boxes.centers)
     assert stream(0, "detector", 4).random() != stream(0, "detector", 5).random()
 
 
@@ -332,24 +340,32 @@ def test_fog_phantom_brakes_are_attributed_to_fog_and_the_paper_filter_has_fewer
 
 
 def test_vegetation_phantom_brakes_are_attributed_to_vegetation():
-    specs = [
-        EpisodeSpec(
-            scenario="empty-road",
-            situation="empty-road",
-            weather="vegetation-dense",
-            filter=f,
-            seed=s,
-            duration_s=6.0,
-            traffic=TrafficConfig(duration_s=6.0),
-        )  # fmt: skip
-        for f in ("single:0.3", "paper")
-        for s in (0, 1, 2)
-    ]
-    records = run_episodes(specs)
-    assert sum(r.false_positives for r in records) > 0  # bushes make detections
-    for r in records:  # every phantom brake there is, is the bushes' (whatever the count)
-        if r.phantom_brakes:
-            assert "VEGETATION" in dict(r.phantom_brake_sources), r
+    def bushes(stack):
+        return [
+            EpisodeSpec(
+                scenario="empty-road",
+                situation="empty-road",
+                weather="vegetation-dense",
+                filter=f,
+                seed=s,
+                duration_s=6.0,
+                stack=stack,
+                traffic=TrafficConfig(duration_s=6.0),
+            )  # fmt: skip
+            for f in ("single:0.3", "paper")
+            for s in (0, 1, 2)
+        ]
+
+    # the raw stack brakes for the bushes (5 phantom brakes in these 6 episodes when this
+    # was written), every one of them attributed to vegetation; the production stack's
+    # tracks and corridor let none of them through on an empty road
+    raw = run_episodes(bushes("raw"))
+    assert sum(r.false_positives for r in raw) > 0  # bushes make detections
+    assert sum(r.phantom_brakes for r in raw) >= 3
+    for r in raw:
+        assert dict(r.phantom_brake_sources).get("VEGETATION", 0) == r.phantom_brakes, r
+        assert r.cause("clutter") == r.phantom_brakes
+    assert sum(r.phantom_brakes for r in run_episodes(bushes("production"))) == 0
 
 
 def test_detection_objects_is_the_majority_vehicle_of_each_detection():

@@ -262,7 +262,7 @@ def test_jerk_limit_ramps_at_the_comfort_rate_and_brakes_at_the_brake_rate():
 
 # --------------------------------------------------------------- in path
 def test_footprint_overlap_decides_in_path_not_the_centre():
-    h = CAR_CONFIG.corridor_half_width_m  # 1.4 m
+    h = 1.8 / 2 + 0.5  # the car's half width and the corridor margin
     half_w = 0.9
     assert in_path(box(40.0, y=h + half_w - 0.01), CAR_CONFIG)[0][0]  # edge 1 cm inside
     assert not in_path(box(40.0, y=h + half_w + 0.01), CAR_CONFIG)[0][0]  # edge 1 cm outside
@@ -273,7 +273,7 @@ def test_footprint_overlap_decides_in_path_not_the_centre():
 
 
 def test_an_obstacle_just_outside_the_corridor_is_ignored():
-    h = CAR_CONFIG.corridor_half_width_m
+    h = 1.4  # the car's corridor: half its 1.8 m width and 0.5 m
     for config, brake in ((CAR_CONFIG, CAR.comfort_decel_mps2), (RAW_CAR, CAR.max_decel_mps2)):
         outside = decide(box(30.0, y=h + 0.9 + 0.01, speed=25.0), 25.0, config)
         assert outside == decide(Obstacles.empty(), 25.0, config)
@@ -464,7 +464,7 @@ def test_an_aeb_stage_builds_up_at_the_brake_systems_rate_even_within_the_comfor
 
 # ------------------------------------------------------------ predicted path
 def test_a_cut_in_is_in_path_before_it_crosses_the_line_and_a_lane_keeper_is_not():
-    h, v = CAR_CONFIG.corridor_half_width_m, 25.0
+    h, v = 1.4, 25.0  # the car's corridor half width
     beside = 3.5  # the next lane's centre; its near edge 2.6 m out, 1.2 m beyond the corridor
     ahead = CAR_CONFIG.ego_front_m + 20.0 + 2.25
     keeping = box(ahead, y=beside, speed=20.0)

@@ -222,10 +222,17 @@ def test_effects_draw_from_independent_streams(highway, highway_context):
         )
         assert same.sum() > 10_000
         np.testing.assert_array_equal(other.range_m[same], reference.range_m[same])
-    # Streams are keyed by name, not position.
+
+    # Streams are keyed by name, not position: an effect's draws do not depend on which
+    # effects were seeded before it (SeedSequence.spawn would count them), and differ by name.
+    def draws(seed):
+        return np.random.default_rng(seed).random(4)
+
+    first = draws(effect_seed(np.random.SeedSequence(9), "rain"))
     root = np.random.SeedSequence(9)
-    assert effect_seed(root, "rain").spawn_key == effect_seed(root, "rain").spawn_key
-    assert effect_seed(root, "rain").spawn_key != effect_seed(root, "fog").spawn_key
+    effect_seed(root, "fog"), effect_seed(root, "snow")
+    np.testing.assert_array_equal(draws(effect_seed(root, "rain")), first)
+    assert not np.array_equal(draws(effect_seed(root, "fog")), first)
 
 
 def test_within_an_effect_the_drops_do_not_depend_on_spray(highway, highway_context):
