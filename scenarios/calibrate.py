@@ -30,6 +30,7 @@ from adathresh.types import Boxes3D, InputError
 from scenarios.pipeline import EpisodeSpec, Pipeline
 from scenarios.scan import sweep_labels, to_export_frame
 from sim.calibrate import CalibrationResult, CalibrationSample, fit_scores
+from sim.control import FRAME_RATE_HZ
 from sim.detector import DensityDetector, DetectorConfig, moved_along_heading
 from sim.export import ExportConfig, detection_labels
 from sim.lidar import rig_preset
@@ -75,8 +76,8 @@ def collect_sample(
                 rig=rig,
                 weather=weather,
                 seed=s,
-                duration_s=frames / 10,
-                traffic=replace(CALIBRATION_TRAFFIC, duration_s=frames / 10),
+                duration_s=frames / FRAME_RATE_HZ,
+                traffic=replace(CALIBRATION_TRAFFIC, duration_s=frames / FRAME_RATE_HZ),
             ),
             closed_loop=False,
         )

@@ -24,6 +24,7 @@ from adathresh.kitti.io import KittiObjects, format_labels
 from adathresh.types import Boxes3D, InputError
 from scenarios.manifest import config_from_dict, config_to_dict, make_manifest, write_manifest
 from scenarios.pipeline import EpisodeSpec, Pipeline, Sweep
+from sim.control import FRAME_RATE_HZ
 from sim.export import ExportConfig, detection_labels, frame_labels, write_frame
 from sim.lidar import Rig, rig_preset
 from sim.raycast import BACKENDS
@@ -98,7 +99,7 @@ class ScanSpec:
             rig=self.rig,
             weather=self.weather,
             seed=self.seed,
-            duration_s=self.frames / 10,
+            duration_s=self.frames / FRAME_RATE_HZ,
             traffic=self.traffic,
             scene=self.scene,
             backend=self.backend,

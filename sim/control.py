@@ -140,8 +140,11 @@ from adathresh.types import Boxes3D, InputError, frozen_array
 from sim.checks import Range, count, number, validate
 from sim.tracking import RAW_TRACKER, TrackerConfig
 
-FRAME_PERIOD_S = 0.1
-"""The control loop's period: the planner and the actuator run once per 10 Hz LiDAR frame."""
+FRAME_RATE_HZ = 10
+"""LiDAR frames per second: the planner and the actuator run once per frame."""
+
+FRAME_PERIOD_S = 1 / FRAME_RATE_HZ
+"""The control loop's period, s (durations of whole frames: ``frames / FRAME_RATE_HZ``)."""
 
 
 # ------------------------------------------------------------------ limits
