@@ -422,6 +422,8 @@ class EpisodeRunner:
 
     details: bool = False
     frames_dir: str | None = None
+    on_frame: Callable[[Frame], None] | None = None
+    """Called with every frame of an episode run in this process (:meth:`serial`)."""
 
     def __call__(self, spec: EpisodeSpec):
         kind = _kernels(spec)
@@ -440,9 +442,9 @@ class EpisodeRunner:
     def serial(self, spec: EpisodeSpec):
         """The episode in this process, without the warm-up."""
         if self.frames_dir is not None:
-            result = simulate_with_frames(spec, Path(self.frames_dir), self.details)
+            result = simulate_with_frames(spec, Path(self.frames_dir), self.details, self.on_frame)
         else:
-            result = simulate(spec, details=self.details)
+            result = simulate(spec, self.on_frame, self.details)
         return result if self.details else result[0]
 
 
@@ -461,7 +463,10 @@ def frames_dir_name(spec: EpisodeSpec) -> str:
 
 
 def simulate_with_frames(
-    spec: EpisodeSpec, frames_dir: Path, details: bool = False
+    spec: EpisodeSpec,
+    frames_dir: Path,
+    details: bool = False,
+    on_frame: Callable[[Frame], None] | None = None,
 ) -> tuple[EpisodeRecord, EpisodeDetails | None]:
     """:func:`simulate`, writing every frame into ``frames_dir/<frames_dir_name>/``.
 
@@ -472,7 +477,7 @@ def simulate_with_frames(
     at all. The oracle senses nothing: its episodes write no frames.
     """
     if spec.filter == ORACLE:
-        return simulate(spec, details=details)
+        return simulate(spec, on_frame, details)
     from adathresh.atomic import write_tree_atomic
     from scenarios.scan import export_sweep
     from sim.export import ExportConfig
@@ -481,10 +486,12 @@ def simulate_with_frames(
     result: list = []
 
     def write(tmp: Path) -> None:
-        def on_frame(frame: Frame) -> None:
+        def export_frame(frame: Frame) -> None:
             export_sweep(tmp, frame, rig, export, spec.backend, frame.detections.boxes)
+            if on_frame is not None:
+                on_frame(frame)
 
-        result.append(simulate(spec, on_frame, details))
+        result.append(simulate(spec, export_frame, details))
         if result[0][0].error is not None:
             raise _EpisodeFailed
 
@@ -500,6 +507,37 @@ class _EpisodeFailed(Exception):
 
 
 run_in_worker = EpisodeRunner()
+
+
+class _FrameMeter:
+    """Progress of :func:`run_episodes` in simulated frames: the frames of an episode run in
+    this process as they are simulated, an episode's (remaining) frames when it finishes, so
+    the time left weighs each episode by its length. A progress that is not a
+    :class:`scenarios.progress.Progress` counts finished episodes."""
+
+    def __init__(self, progress, specs: Sequence[EpisodeSpec], serial: bool):
+        from scenarios.progress import Progress
+
+        self.progress, self.specs = progress, specs
+        self.meter = None
+        if isinstance(progress, Progress):
+            self.meter = progress.meter(sum(s.frames for s in specs), "frames")
+        self.live = 0
+        self.on_frame = self._frame if self.meter is not None and serial else None
+
+    def _frame(self, frame: Frame) -> None:
+        self.live += 1
+        self.meter.advance(1)
+
+    def wrap(self, results):
+        if self.meter is None:
+            yield from self.progress(results, len(self.specs)) if self.progress else results
+            return
+        for i, result in results:
+            self.meter.advance(self.specs[i].frames - self.live)
+            self.live = 0
+            yield i, result
+        self.meter.close()
 
 
 def run_episodes(
@@ -521,7 +559,9 @@ def run_episodes(
     """
     backend = backend or Backend("local", workers)
     serial = backend.name == "local" and (backend.workers == 1 or len(specs) == 1)
-    runner = EpisodeRunner(details_dir is not None, None if frames_dir is None else str(frames_dir))
+    meter = _FrameMeter(progress, specs, serial)
+    runner = EpisodeRunner(details_dir is not None, None if frames_dir is None else str(frames_dir),
+                           meter.on_frame if serial else None)  # fmt: skip
     func = runner.serial if serial else runner
     for folder in (details_dir, frames_dir):
         if folder is not None:
@@ -530,7 +570,7 @@ def run_episodes(
     sink = open(records_path, "a") if records_path is not None else None  # noqa: SIM115
     try:
         results = run_unordered(func, specs, backend, crashed)
-        for i, result in progress(results, len(specs)) if progress else results:
+        for i, result in meter.wrap(results):
             record, details = result if isinstance(result, tuple) else (result, None)
             if details is not None:
                 details.save(Path(details_dir) / EpisodeDetails.file_name(details.key))

@@ -72,19 +72,6 @@ class Progress:
         isatty = getattr(self.stream, "isatty", None)
         return bool(isatty and isatty())
 
-    def status(self, done: int, total: int | None, elapsed_s: float) -> str:
-        """``12/20 frames (60 %), 1.6 frames/s, about 5 s left``."""
-        rate = done / elapsed_s if elapsed_s > 0 else math.nan
-        if total:
-            parts = [f"{done}/{total} {self.unit} ({100 * done / total:.0f} %)"]
-        else:
-            parts = [f"{done} {self.unit}"]
-        if math.isfinite(rate):
-            parts.append(f"{rate:.3g} {self.unit}/s")
-            if total and done < total and rate > 0:
-                parts.append(f"about {duration_text((total - done) / rate)} left")
-        return ", ".join(parts)
-
     def __call__(self, items: Iterable, total: int | None = None) -> Iterator:
         """Yield ``items`` lazily; ``total`` defaults to ``len(items)`` when it has one."""
         if total is None and hasattr(items, "__len__"):
@@ -92,31 +79,76 @@ class Progress:
         if not self.enabled:
             yield from items
             return
-        draw = self._bar if self.terminal else self._line
-        start = last = self.clock()
-        wrote = False
-        done = 0
-        for done, item in enumerate(items, start=1):
+        meter = self.meter(total)
+        for item in items:
             yield item
-            now = self.clock()
-            due = now - last >= (REDRAW_S if self.terminal else self.interval_s)
-            if due and done != total:  # the closing report shows the last one
-                last = now
-                draw(done, total, now - start, final=False)
-                wrote = True
-        if wrote or (self.terminal and done):
-            draw(done, total, self.clock() - start, final=True)
+            meter.advance(1)
+        meter.close()
 
-    def _bar(self, done: int, total: int | None, elapsed_s: float, final: bool) -> None:
+    def meter(self, total: int | None, unit: str | None = None) -> Meter:
+        """A count to advance by hand (:class:`Meter`), in ``unit`` (default: this one's)."""
+        return Meter(self, total, self.unit if unit is None else unit)
+
+    def _bar(self, status: str, done: int, total: int | None, elapsed_s: float, final: bool):
         filled = int(30 * done / total) if total else 0
         bar = "#" * filled + "." * (30 - filled)
         tail = f" in {duration_text(elapsed_s)}\n" if final else ""
-        status = self.status(done, total, elapsed_s)
         self.stream.write(f"\r{self.label} [{bar}] {status}\033[K{tail}")
         self.stream.flush()
 
-    def _line(self, done: int, total: int | None, elapsed_s: float, final: bool) -> None:
-        status = self.status(done, total, elapsed_s)
+    def _line(self, status: str, done: int, total: int | None, elapsed_s: float, final: bool):
         tail = f" (done in {duration_text(elapsed_s)})" if final else ""
         self.stream.write(f"{self.label}: {status}{tail}\n")
         self.stream.flush()
+
+
+class Meter:
+    """A running count of :class:`Progress`: :meth:`advance` by any amount (frames of an
+    episode as they are simulated, the rest when it finishes), :meth:`close` at the end.
+
+    Reports as :class:`Progress` does, at most every redraw (terminal) or
+    ``interval_s`` (elsewhere), and a closing line when an earlier one was
+    written. The rate and the time left are in ``unit`` (frames, say), so
+    episodes of different lengths weigh what they take.
+    """
+
+    def __init__(self, progress: Progress, total: int | None, unit: str):
+        self.progress, self.total, self.unit = progress, total, unit
+        self.done = 0
+        self.start = self.last = progress.clock()
+        self.wrote = False
+
+    def status(self, elapsed_s: float) -> str:
+        """``12/20 frames (60 %), 1.6 frames/s, about 5 s left``."""
+        done, total = self.done, self.total
+        rate = done / elapsed_s if elapsed_s > 0 else math.nan
+        parts = [f"{done}/{total} {self.unit} ({100 * done / total:.0f} %)" if total
+                 else f"{done} {self.unit}"]  # fmt: skip
+        if math.isfinite(rate):
+            parts.append(f"{rate:.3g} {self.unit}/s")
+            if total and done < total and rate > 0:
+                parts.append(f"about {duration_text((total - done) / rate)} left")
+        return ", ".join(parts)
+
+    def advance(self, n: int) -> None:
+        """Count ``n`` more done; report when one is due."""
+        p = self.progress
+        self.done += n
+        if not p.enabled:
+            return
+        now = p.clock()
+        due = now - self.last >= (REDRAW_S if p.terminal else p.interval_s)
+        if due and self.done != self.total:  # the closing report shows the last one
+            self.last = now
+            self._draw(now - self.start, final=False)
+            self.wrote = True
+
+    def close(self) -> None:
+        """The closing report (only after an earlier one, or on a terminal)."""
+        if self.progress.enabled and (self.wrote or (self.progress.terminal and self.done)):
+            self._draw(self.progress.clock() - self.start, final=True)
+
+    def _draw(self, elapsed_s: float, final: bool) -> None:
+        p = self.progress
+        draw = p._bar if p.terminal else p._line
+        draw(self.status(elapsed_s), self.done, self.total, elapsed_s, final)

@@ -73,3 +73,43 @@ def test_duration_text():
         "3 min 05 s",
         "2 h 07 min",
     ]
+
+
+class TickingClock:
+    """A fake monotonic clock that advances ``step_s`` each time it is read."""
+
+    def __init__(self, step_s):
+        self.now, self.step_s = 0.0, step_s
+
+    def __call__(self):
+        self.now += self.step_s
+        return self.now
+
+
+def test_one_long_episode_reports_its_frames_through_a_pipe():
+    # Before: progress counted whole episodes, so one 18 s episode printed nothing until it
+    # ended. Now the frames of an episode run in this process count as they are simulated.
+    from scenarios.closed_loop import run_episodes
+    from scenarios.pipeline import EpisodeSpec
+    from sim.traffic import TrafficConfig
+
+    out = io.StringIO()
+    progress = Progress("running", "episodes", stream=out, interval_s=1.0, clock=TickingClock(0.4))
+    spec = EpisodeSpec(situation="stopped-car", filter="oracle", duration_s=3.0,
+                       traffic=TrafficConfig(duration_s=3.0))  # fmt: skip
+    (record,) = run_episodes([spec], progress=progress)
+    lines = out.getvalue().splitlines()
+    assert record.frames == 30 and len(lines) > 5
+    counts = [int(line.split()[1].split("/")[0]) for line in lines]
+    assert counts == sorted(counts) and 0 < counts[0] < 30 and counts[-1] == 30
+    assert all("/30 frames" in line for line in lines) and "done in" in lines[-1]
+
+
+def test_the_time_left_weighs_episodes_by_their_frames():
+    clock = TickingClock(1.0)
+    out = io.StringIO()
+    meter = Progress("running", stream=out, interval_s=0.5, clock=clock).meter(40, "frames")
+    meter.advance(10)  # a 10-frame episode took 1 s: 30 frames left at 10 frames/s
+    assert out.getvalue().splitlines()[-1] == (
+        "running: 10/40 frames (25 %), 10 frames/s, about 3 s left"
+    )
