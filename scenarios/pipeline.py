@@ -630,9 +630,10 @@ class Pipeline:
 
     def detect(self, cloud: PointCloud, index: int) -> Detections:
         """The detector on what a detector may see of the cloud, from its stream per frame,
-        each object keeping its appearance draw over the episode (:func:`object_appearance`)."""
-        rng = stream(self.spec.seed, "detector", self.warmup_frames + index)
-        appearance = object_appearance(self.spec.seed, cloud.object_id)
+        each object's appearance changing smoothly over the episode (:func:`object_appearance`)."""
+        frame = self.warmup_frames + index
+        rng = stream(self.spec.seed, "detector", frame)
+        appearance = object_appearance(self.spec.seed, cloud.object_id, frame * FRAME_PERIOD_S)
         return self.detector.detect(cloud.observed(self.poses), rng, index, appearance)
 
     def distances(self, boxes: Boxes3D) -> np.ndarray:

@@ -62,11 +62,12 @@ One frame, top to bottom (:meth:`DensityDetector.detect`):
            + w_intensity (mean_intensity - 0.3) + (noise_sigma + noise_sparse / sqrt n) e
 
    and ``e`` standard normal from the detector's own random stream; in a
-   simulation, which knows what each point hit, ``e`` keeps its
-   ``noise_sigma`` share per object from frame to frame (the object's
-   appearance) and draws only the ``noise_sparse`` share afresh
-   (:func:`score_noise`), so a car's score does not flicker by more than
-   its sparse points explain. The
+   simulation, which knows what each point hit, ``e`` takes its
+   ``noise_sigma`` share from the object's appearance, a process that
+   changes over about a second (:func:`object_appearance`), and draws only
+   the ``noise_sparse`` share afresh each frame (:func:`score_noise`), so a
+   car's score does not flicker by more than its sparse points explain,
+   nor stays wrong for a whole drive. The
    point-count term makes the score density-aware; by default
    ``w_intensity`` is 0, so clutter cannot be told apart by an intensity cut
    that a real network would not make. Box centre, size and yaw get
@@ -1401,31 +1402,80 @@ def candidate_appearance(appearance: np.ndarray, point_candidate: np.ndarray, m:
         return np.where(counts > 0, sums / counts, np.nan)
 
 
-_SPLITMIX = (0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB)
+APPEARANCE_CORRELATION_S = 1.0
+"""Correlation time of an object's appearance draw, s: how long a car stays as easy or as
+hard for the detector to find as it is now (its pose to the sensor, what occludes it and
+the beams' pattern on it change over about a second in traffic). An engineering choice:
+no published figure gives a detector's score autocorrelation; per frame (0.1 s) the draw
+keeps 99.5 % of its correlation, over 3 s 1 %."""
+
+APPEARANCE_MODES = 16
+"""Random Fourier modes of the appearance process (its marginal: standard normal to
+within the excess kurtosis -1.5 / modes)."""
+
+_GOLDEN_GAMMA = 0x9E3779B97F4A7C15
 
 
-def object_appearance(seed: int, object_id: np.ndarray) -> np.ndarray:
-    """A standard normal draw per object id, the same for the same ``(seed, id)`` in any
-    frame (a SplitMix64 hash, so no state is kept); NaN for ids below 0.
+def _splitmix(z: np.ndarray) -> np.ndarray:
+    """SplitMix64's finaliser on uint64 (a bijective, well-mixing hash)."""
+    with np.errstate(over="ignore"):
+        z = z + np.uint64(_GOLDEN_GAMMA)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return z ^ (z >> np.uint64(31))
+
+
+def _uniforms(seed: int, ids: np.ndarray, count: int) -> np.ndarray:
+    """``count`` uniforms in (0, 1) per id, hashed from ``(seed, id, k)``: (len(ids), count)."""
+    with np.errstate(over="ignore"):
+        base = _splitmix(_splitmix(np.uint64(seed & 0xFFFFFFFFFFFFFFFF)) + ids.astype(np.uint64))
+        z = _splitmix(base[:, None] + np.arange(count, dtype=np.uint64)[None, :])
+    return ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+
+
+def object_appearance(
+    seed: int,
+    object_id: np.ndarray,
+    time_s: float,
+    correlation_s: float = APPEARANCE_CORRELATION_S,
+) -> np.ndarray:
+    """Per point, its object's appearance draw at ``time_s``: standard normal over objects,
+    smooth in time (NaN for ids below 0).
+
+    A stationary Gaussian process per object with the squared-exponential
+    autocorrelation ``exp(-dt^2 / (2 correlation_s^2))``, as random Fourier
+    features: ``sqrt(2 / K) sum_k cos(w_k t + phi_k)`` with ``w_k`` normal of
+    standard deviation ``1 / correlation_s`` and ``phi_k`` uniform, both
+    hashed from ``(seed, id, k)`` (SplitMix64), so no state is kept: the same
+    ``(seed, id, time)`` gives the same value in any order.
 
     Parameters
     ----------
     seed : int
     object_id : ndarray of int, shape (n,)
+    time_s : float
+        Simulated time, s.
+    correlation_s : float
+        Correlation time, s.
 
     Returns
     -------
     ndarray, shape (n,), float64
     """
-    ids = np.asarray(object_id, dtype=np.int64)
-    with np.errstate(over="ignore"):
-        z = np.uint64(seed & 0xFFFFFFFFFFFFFFFF) * np.uint64(_SPLITMIX[0]) + ids.astype(np.uint64)
-        z = z + np.uint64(_SPLITMIX[0])
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(_SPLITMIX[1])
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(_SPLITMIX[2])
-        z = z ^ (z >> np.uint64(31))
-    uniform = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
-    return np.where(ids >= 0, ndtri(uniform), np.nan)
+    ids = np.asarray(object_id)
+    known = ids >= 0
+    out = np.full(ids.shape, np.nan)
+    if not known.any():
+        return out
+    # the objects present, by a table over the ids (a frame's ids are small integers)
+    present = np.flatnonzero(np.bincount(ids[known]))
+    u = _uniforms(seed, present, 2 * APPEARANCE_MODES)
+    omega = ndtri(u[:, :APPEARANCE_MODES]) / correlation_s
+    phase = 2.0 * np.pi * u[:, APPEARANCE_MODES:]
+    table = np.empty(present[-1] + 1)
+    table[present] = np.sqrt(2.0 / APPEARANCE_MODES) * np.cos(omega * time_s + phase).sum(axis=1)
+    out[known] = table[ids[known]]
+    return out
 
 
 # ----------------------------------------------------------------- detector
@@ -1465,11 +1515,12 @@ class DensityDetector:
             the interface :class:`FileDetector` shares.
         appearance : ndarray, shape (n,), optional
             Per point, the standard normal appearance draw of the object it
-            hit (NaN: none), which a simulation keeps per object
-            (:func:`object_appearance`): a candidate's score noise then holds
-            its object's part from frame to frame (:func:`score_noise`); the
-            detector learns nothing else from it. Without it every frame's
-            noise is drawn afresh, as for a single frame.
+            hit (NaN: none), which a simulation draws per object, smooth in
+            time (:func:`object_appearance`): a candidate's score noise then
+            holds its object's part from one frame to the next
+            (:func:`score_noise`); the detector learns nothing else from it.
+            Without it every frame's noise is drawn afresh, as for a single
+            frame.
 
         Returns
         -------

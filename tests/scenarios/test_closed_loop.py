@@ -280,17 +280,17 @@ def test_at_city_speed_the_paper_filter_stops_where_fixed_thresholds_fail():
     # 60 m ahead at 14 m/s (50 km/h), on the car rig's HDL-32E with KITTI's density model:
     # the far car scores low, the paper filter keeps it from farther out than single 0.5
     # or 0.7 do. Over seeds 0-15 (measured when this was written): collisions / dangerous
-    # missed brakes, paper 1 / 3, single 0.5 1 / 10, single 0.7 10 / 16, the oracle 0 / 0.
-    # Seeds 3-5 show the order in 9 episodes.
+    # missed brakes, paper 1 / 5, single 0.5 3 / 10, single 0.7 8 / 15, the oracle 0 / 0.
+    # Seeds 7-9 show the order in 9 episodes.
     def outcome(filter_):
         runs = [run_episode(_stopped_car("car_1x32", 60.0, filter_, s, speed=14.0))
-                for s in (3, 4, 5)]  # fmt: skip
+                for s in (7, 8, 9)]  # fmt: skip
         assert all(r.error is None for r in runs)
         return sum(r.collisions for r in runs), sum(r.missed_dangerous for r in runs)
 
     paper, half, strict = outcome("paper"), outcome("single:0.5"), outcome("single:0.7")
-    assert paper[0] == 0 and paper[1] <= 1
-    assert half[0] == 0 and half[1] >= paper[1] + 2
+    assert paper == (0, 1)
+    assert half[0] >= 1 and half[1] > paper[1]
     assert strict[0] >= 2
 
 

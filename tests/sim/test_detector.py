@@ -519,19 +519,25 @@ def test_score_noise_keeps_its_distribution_and_splits_between_object_and_frame(
     assert out[0] == pytest.approx(sigma + sparse / np.sqrt(30.0))
 
 
-def test_object_appearance_is_one_standard_normal_per_object_and_seed():
+def test_object_appearance_is_standard_normal_over_objects_and_smooth_in_time():
     from scipy import stats
 
-    from sim.detector import object_appearance
+    from sim.detector import APPEARANCE_CORRELATION_S, object_appearance
 
     ids = np.arange(20_000)
-    a = object_appearance(3, ids)
-    np.testing.assert_array_equal(a, object_appearance(3, ids))  # no state: any frame, any order
-    np.testing.assert_array_equal(object_appearance(3, ids[::-1]), a[::-1])
+    a = object_appearance(3, ids, 12.0)
+    # no state: any frame, any order, the same value for the same (seed, id, time)
+    np.testing.assert_array_equal(a, object_appearance(3, ids, 12.0))
+    np.testing.assert_array_equal(object_appearance(3, ids[::-1], 12.0), a[::-1])
     assert stats.kstest(a, "norm").pvalue > 0.01
     assert abs(np.corrcoef(a[:-1], a[1:])[0, 1]) < 0.03  # neighbouring ids are unrelated
-    assert abs(np.corrcoef(a, object_appearance(4, ids))[0, 1]) < 0.03  # and seeds
-    assert np.isnan(object_appearance(3, np.array([-1]))).all()
+    assert abs(np.corrcoef(a, object_appearance(4, ids, 12.0))[0, 1]) < 0.03  # and seeds
+    # the autocorrelation exp(-dt^2 / (2 tau^2)): 0.995 a frame later, 0.61 after tau, ~0 at 3 s
+    tau = APPEARANCE_CORRELATION_S
+    for dt, expected in ((0.1, np.exp(-0.005)), (tau, np.exp(-0.5)), (3.0 * tau, np.exp(-4.5))):
+        later = object_appearance(3, ids, 12.0 + dt)
+        assert np.corrcoef(a, later)[0, 1] == pytest.approx(expected, abs=0.03), dt
+    assert np.isnan(object_appearance(3, np.array([-1, 5]), 0.0)[0])
 
 
 def test_a_cars_score_flickers_by_its_sampling_share_only_when_its_appearance_is_kept():
