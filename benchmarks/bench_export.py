@@ -24,7 +24,7 @@ import numpy as np
 
 from benchmarks.bench_raycast import one_cpu
 from benchmarks.harness import result
-from scenarios.pipeline import Pipeline, Sweep
+from scenarios.pipeline import Pipeline, SensedFrame
 from scenarios.scan import ScanSpec, export_sweep
 from sim.export import ExportConfig
 from sim.lidar import Rig
@@ -63,7 +63,7 @@ def reference_write_points(path: Path, cloud: PointCloud) -> None:
     np.savez_compressed(path, **cloud.columns())
 
 
-def _median_export_s(sweeps: list[Sweep], rig: Rig, root: Path) -> float:
+def _median_export_s(sweeps: list[SensedFrame], rig: Rig, root: Path) -> float:
     export = ExportConfig()
     export_sweep(root, sweeps[0], rig, export)  # warm up
     times = []

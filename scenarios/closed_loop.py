@@ -82,7 +82,7 @@ COMPILE_LOCK = COMPILE_DIR / "lock"
 _KERNEL_PACKAGES = ("sim", "weather")
 
 
-def code_version() -> str:
+def record_version() -> str:
     """The code that ran, as records carry it: ``<package>+<commit>[-dirty]``."""
     from scenarios.manifest import code_version as version
 
@@ -369,7 +369,7 @@ def _identity(spec: EpisodeSpec) -> dict:
         "filter": spec.filter,
         "stack": spec.stack,
         "seed": spec.seed,
-        "code_version": code_version(),
+        "code_version": record_version(),
     }
 
 

@@ -197,7 +197,7 @@ class EpisodeSpec:
 
 
 @dataclass(frozen=True)
-class Sweep:
+class SensedFrame:
     """What the rig sensed in one frame, with the ground truth beside it.
 
     Attributes
@@ -233,8 +233,9 @@ class Sweep:
 
 
 @dataclass(frozen=True)
-class Frame(Sweep):
-    """One frame of the loop: the :class:`Sweep` and what perception and planning made of it.
+class Frame(SensedFrame):
+    """One frame of the loop: the :class:`SensedFrame` and what perception and planning made
+    of it.
 
     Attributes
     ----------
@@ -447,7 +448,7 @@ class Pipeline:
             yield frame
             state = self._timed("traffic", self.traffic.step, frame.accel_mps2)
 
-    def sweeps(self) -> Iterator[Sweep]:
+    def sweeps(self) -> Iterator[SensedFrame]:
         """Every sweep of the oracle-driven episode, after the warm-up (``adathresh scan``):
         the sweeps a run's oracle row sees, without detection."""
         state, memory = self.start()
@@ -513,7 +514,7 @@ class Pipeline:
         memory = replace(memory, oracle_planner=oracle_planner, oracle_actuator=oracle_actuator)
         return self.act(oracle_plan, memory)
 
-    def sense(self, index: int, state: TrafficState) -> Sweep:
+    def sense(self, index: int, state: TrafficState) -> SensedFrame:
         """Scene, raycast, weather and points at ``state``, and the ground truth."""
         pose = self.vehicle_to_world(state)
         scene, near = self._timed("scene", self.scene, state)
@@ -521,7 +522,9 @@ class Pipeline:
         images = self._timed("weather", self.apply_weather, images, pose, state, index)
         cloud = self._timed("points", merged_cloud, images)
         objects, object_ids = self.ground_truth(state, pose, near)
-        return Sweep(index, state, pose, scene, images, cloud, objects, object_ids, tuple(near))
+        return SensedFrame(
+            index, state, pose, scene, images, cloud, objects, object_ids, tuple(near)
+        )
 
     def perceive(self, index: int, state: TrafficState, memory: LoopState):
         """Everything up to the planner: the sweep, then detect, filter and track."""

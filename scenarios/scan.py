@@ -23,7 +23,7 @@ from adathresh.atomic import write_tree_atomic
 from adathresh.kitti.io import KittiObjects, format_labels
 from adathresh.types import Boxes3D, InputError
 from scenarios.manifest import config_from_dict, config_to_dict, make_manifest, write_manifest
-from scenarios.pipeline import EpisodeSpec, Pipeline, Sweep
+from scenarios.pipeline import EpisodeSpec, Pipeline, SensedFrame
 from sim.control import FRAME_RATE_HZ
 from sim.export import ExportConfig, detection_labels, frame_labels, write_frame
 from sim.lidar import Rig, rig_preset
@@ -119,7 +119,7 @@ def to_export_frame(boxes: Boxes3D, rig: Rig) -> Boxes3D:
 
 
 def sweep_labels(
-    sweep: Sweep, rig: Rig, export: ExportConfig, backend: str = "auto"
+    sweep: SensedFrame, rig: Rig, export: ExportConfig, backend: str = "auto"
 ) -> tuple[PointCloud, KittiObjects]:
     """One sweep's points in the rig's export frame and their KITTI labels.
 
@@ -136,7 +136,7 @@ def sweep_labels(
 
 def export_sweep(
     root: Path,
-    sweep: Sweep,
+    sweep: SensedFrame,
     rig: Rig,
     export: ExportConfig,
     backend: str = "auto",
