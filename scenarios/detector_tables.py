@@ -220,11 +220,12 @@ def _false_positives(data: Path, model) -> list[dict]:
     return out
 
 
-def clutter(root: Path, frames: int) -> list[dict]:
-    """False positives per frame by source at single 0.5 and the paper preset, per scenario."""
+def clutter(root: Path, frames: int, rig: str = "car_1x32") -> list[dict]:
+    """False positives per frame by source at single 0.5 and the paper preset, per scenario,
+    on ``rig``."""
     rows = []
     for name, (scenario, weather) in CLUTTER.items():
-        data = _dataset(root, scenario, weather, HOLDOUT_SEEDS[0], frames)
+        data = _dataset(root, scenario, weather, HOLDOUT_SEEDS[0], frames, rig)
         row = {"scenario": name, "weather": weather, "frames": frames}
         for label, model in (("single 0.5", FILTERS["single 0.5"]), ("paper", PAPER)):
             fps = _false_positives(data, model)
@@ -258,13 +259,16 @@ def measure(kitti_real: Path | None = None) -> dict:
             "traffic": "dense, city speed (the calibration's)",
             "table1": {rig: table1(root, rig) for rig in TABLE1_RIGS},
             "distance_pattern": {rig: distance_pattern(root, rig) for rig in TABLE1_RIGS},
-            "clutter": clutter(root, CLUTTER_FRAMES),
+            "clutter": {rig: clutter(root, CLUTTER_FRAMES, rig) for rig in CLUTTER_RIGS},
             "kitti_real": real_kitti(kitti_real) if kitti_real else None,
         }
 
 
 CLUTTER_FRAMES = 100
-"""Frames of each clutter run (one seed, busy highway, the car rig)."""
+"""Frames of each clutter run (one seed of busy highway per scenario and rig)."""
+
+CLUTTER_RIGS = ("car_1x32", "bus_6x32")
+"""The fleet's rigs the clutter table is measured on."""
 
 
 def _cell(value, digits=3) -> str:
@@ -336,26 +340,28 @@ def format_kitti_real(record: dict) -> str:
 
 
 def format_clutter(record: dict) -> str:
+    """Per rig and scenario: false positives per frame at 0.5 and under the paper preset."""
     lines = [
-        "| scenario | FP/frame at 0.5 | x clear | sources at 0.5 | median score, distance |"
+        "| rig | scenario | FP/frame at 0.5 | x clear | sources at 0.5 | median score, distance |"
         " FP/frame, paper filter |",
-        "|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
-    for r in record["clutter"]:
-        s, p = r["single 0.5"], r["paper"]
-        sources = ", ".join(f"{k} {v}" for k, v in s["by_source"].items()) or "-"
-        where = (
-            f"{s['score_median']:.2f}, {s['distance_median_m']:.0f} m"
-            if s["score_median"] is not None
-            else "-"
-        )
-        factor = _cell(r["factor_over_clear"], 1)
-        if r["factor_over_clear"] is None and s["fp_per_frame"] > 0:
-            factor = "inf (none in clear air)"
-        lines.append(
-            f"| {r['scenario']} | {s['fp_per_frame']:.3f} | {factor} | "
-            f"{sources} | {where} | {p['fp_per_frame']:.3f} |"
-        )
+    for rig, rows in record["clutter"].items():
+        for r in rows:
+            s, p = r["single 0.5"], r["paper"]
+            sources = ", ".join(f"{k} {v}" for k, v in s["by_source"].items()) or "-"
+            where = (
+                f"{s['score_median']:.2f}, {s['distance_median_m']:.0f} m"
+                if s["score_median"] is not None
+                else "-"
+            )
+            factor = _cell(r["factor_over_clear"], 1)
+            if r["factor_over_clear"] is None and s["fp_per_frame"] > 0:
+                factor = "inf (none in clear air)"
+            lines.append(
+                f"| {TABLE1_RIGS.get(rig, rig)} | {r['scenario']} | {s['fp_per_frame']:.3f} | "
+                f"{factor} | {sources} | {where} | {p['fp_per_frame']:.3f} |"
+            )
     return "\n".join(lines) + "\n"
 
 

@@ -231,9 +231,10 @@ def detector_tables() -> str:
         "cars and the Car detections scoring at least 0.3 / 0.5 / 0.7 (every box, "
         "duplicates and clutter included):\n\n"
     )
+    frames = next(iter(record["clutter"].values()))[0]["frames"]
     clutter = (
-        "\nClutter: false positives per frame on the car rig, one seed x "
-        f"{record['clutter'][0]['frames']} frames of busy highway per scenario:\n\n"
+        "\nClutter: false positives per frame on the fleet's car and bus rigs, one seed x "
+        f"{frames} frames of busy highway per scenario:\n\n"
     )
     return (
         head + format_table1(record) + pattern + format_pattern(record) + clutter

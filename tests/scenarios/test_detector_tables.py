@@ -50,3 +50,19 @@ def test_distance_pattern_counts_every_car_and_every_box_per_bin(tmp_path):
         assert counts == sorted(counts, reverse=True)
     text = format_pattern({"distance_pattern": {"car_1x32": rows}})
     assert text.count("\n| ") == len(rows) and "| 10-20 |" in text  # a line per bin
+
+
+def test_clutter_counts_false_positives_by_source_per_rig(tmp_path):
+    from scenarios.detector_tables import CLUTTER, clutter, format_clutter
+
+    rows = clutter(tmp_path, 3, "car_1x32")
+    assert [r["scenario"] for r in rows] == list(CLUTTER)
+    bushes = rows[list(CLUTTER).index("dense roadside vegetation, empty road")]
+    for label in ("single 0.5", "paper"):
+        fp = bushes[label]
+        # on an empty road every kept box is clutter, counted once by its main source
+        assert fp["fp_per_frame"] * 3 == pytest.approx(sum(fp["by_source"].values()))
+        assert set(fp["by_source"]) <= {"VEGETATION", "STRUCTURE", "GROUND", "NOISE"}
+    assert bushes["single 0.5"]["fp_per_frame"] > 0
+    text = format_clutter({"clutter": {"car_1x32": rows, "bus_6x32": rows}})
+    assert text.count("| car (HDL-32E) |") == text.count("| bus (6 VLP-32C) |") == len(CLUTTER)
