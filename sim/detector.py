@@ -41,7 +41,9 @@ One frame, top to bottom (:meth:`DensityDetector.detect`):
 4. **Features** per candidate (all recorded in :attr:`Detections.features`):
    point count ``n``, horizontal range ``r`` from the nearest sensor,
    completeness (``n`` over the count the sensor's angular resolution gives
-   for the box's cross-section at that range, that count capped at
+   for the box's cross-section at that range, times the rig's sensors that
+   have points on it (:func:`sensors_seeing`: overlapping sensors make more
+   points, not a more complete object), that count capped at
    ``completeness_saturation``: a cluster of a few hundred points looks
    complete to a detector, however many more a car that near would give),
    template mismatch, surface
@@ -327,6 +329,7 @@ class ScoreConfig(Config):
     w_grazing: float = param(
         3.0, "1", "weight of a lone face seen edge-on (facing below 0.5)", low=0, high=50
     )
+
     w_floating: float = param(
         0.5,
         "1/m",
@@ -883,6 +886,7 @@ class _Groups:
     height_min: np.ndarray
     mean_intensity: np.ndarray
     tile: np.ndarray  # bool, a tile of a mass
+    sensors: np.ndarray  # float, how many of the rig's sensors have points on it
 
 
 def _greater(a, b):
@@ -995,6 +999,28 @@ def _supported_length(visible_m, template_m, completed_m, span_share):
 _supported_length = compiled.jit(_supported_length)
 
 
+def sensors_seeing(sensor: np.ndarray, group: np.ndarray, m: int, sensors: int) -> np.ndarray:
+    """Per candidate, how many sensors have points on it: a rig's overlapping sensors see an
+    object once each, so its completeness is counted against that many sensors' share.
+
+    Parameters
+    ----------
+    sensor : ndarray of int, shape (k,)
+        The sensor of each candidate point.
+    group : ndarray of int, shape (k,)
+        The candidate of each point, in [0, m).
+    m, sensors : int
+        Candidates; sensors of the rig.
+
+    Returns
+    -------
+    ndarray, shape (m,), float64, each at least 1
+    """
+    pairs = group.astype(np.int64) * sensors + sensor.astype(np.int64)
+    seen = np.bincount(pairs, minlength=m * sensors).reshape(m, sensors) > 0
+    return np.maximum(seen.sum(axis=1), 1).astype(np.float64)
+
+
 def _span_shares(tile: np.ndarray, box: BoxConfig) -> np.ndarray:
     """Per candidate, the share of its length its points must span (:func:`supported_length`)."""
     return np.where(tile, np.inf, box.span_share)
@@ -1026,7 +1052,7 @@ def _centre_kernel(spans, size, sensor_xy, ch, sh, plane, centre):
 def _features_kernel(counts, r, mismatch, surface, height_min, mean_intensity, visible, lo, hi,
                      size, beam_step, sin_long, sin_rel, cos_rel, bottom_angle, top_angle,
                      lowest, highest, elevation_step, azimuth_step, saturation, lone_depth,
-                     features):  # fmt: skip
+                     sensors, features):  # fmt: skip
     """The feature rows (:data:`FEATURES` order), candidate by candidate."""
     for g in range(len(counts)):
         e0, e1 = hi[g, 0] - lo[g, 0], hi[g, 1] - lo[g, 1]
@@ -1035,7 +1061,9 @@ def _features_kernel(counts, r, mismatch, surface, height_min, mean_intensity, v
         bottom = _clipped(bottom_angle[g], lowest, highest)
         top = _clipped(top_angle[g], lowest, highest)
         beams = (top - bottom) / elevation_step
-        expected = (cross / r[g] / azimuth_step) * (_greater(beams, 1.0) if top > bottom else 0.0)
+        expected = sensors[g] * (
+            (cross / r[g] / azimuth_step) * (_greater(beams, 1.0) if top > bottom else 0.0)
+        )
         n = counts[g]
         features[g, 0], features[g, 1] = n, r[g]
         features[g, 2] = n / _clipped(expected, 1.0, saturation)
@@ -1585,8 +1613,8 @@ class DensityDetector:
         kept = _rows(xyz, index)
         label, tiled = self._cluster_labels(kept[:, :2])
         boxes, features, member = self._fit(
-            kept, np.take(height, index), np.take(points.intensity, index), label, tiled,
-            origins, plane,
+            kept, np.take(height, index), np.take(points.intensity, index),
+            np.take(points.sensor_id, index), label, tiled, origins, plane,
         )  # fmt: skip
         point_candidate = np.full(len(xyz), -1, np.int32)
         point_candidate[index] = member
@@ -1672,9 +1700,10 @@ class DensityDetector:
         theta = np.where(tile, 0.0, theta)
         return _Rectangles(theta, *group_extents(xy, group, starts, theta))
 
-    def _fit(self, xyz, height, intensity, label, tiled, origins, plane):
+    def _fit(self, xyz, height, intensity, sensor, label, tiled, origins, plane):
         """Boxes (m), features (m, F) and each point's candidate (n,) for the labelled points
-        (``tiled``: (n,) bool, the point's candidate is a tile of a mass)."""
+        (``sensor``: (n,) the sensor of each point; ``tiled``: (n,) bool, the point's
+        candidate is a tile of a mass)."""
         cfg = self.config
         member = np.full(len(xyz), -1, np.int32)
         if len(xyz) == 0:
@@ -1696,6 +1725,7 @@ class DensityDetector:
             np.minimum.reduceat(h, starts),
             np.add.reduceat(intensity[sorted_idx].astype(np.float64), starts) / counts,
             tile,
+            sensors_seeing(sensor[sorted_idx], group, m, len(origins)),
         )
         boxes = self._boxes if compiled.enabled() else self._boxes_numpy
         centre, size, heading, cls, features = boxes(rect, groups, origins, plane, p, h, group)
@@ -1800,9 +1830,9 @@ class DensityDetector:
         )
         top = np.clip(np.arctan2(size[:, 2] - mount, r), *np.radians(res.elevation_range_deg()))
         beams = (top - bottom) / np.radians(res.elevation_deg)
-        expected = (cross / r / np.radians(res.azimuth_deg)) * np.where(
-            top > bottom, np.maximum(beams, 1.0), 0.0
-        )
+        columns = cross / r / np.radians(res.azimuth_deg)
+        rows = np.where(top > bottom, np.maximum(beams, 1.0), 0.0)
+        expected = groups.sensors * (columns * rows)  # the kernel's order of products
         features = np.column_stack(
             [
                 counts,
@@ -1850,7 +1880,7 @@ class DensityDetector:
             np.cos(rel_heading), np.arctan2(cfg.ground.height_m - mount, r),
             np.arctan2(size[:, 2] - mount, r), *np.radians(res.elevation_range_deg()),
             np.radians(res.elevation_deg), np.radians(res.azimuth_deg),
-            cfg.score.completeness_saturation, LONE_FACE_DEPTH_M, features,
+            cfg.score.completeness_saturation, LONE_FACE_DEPTH_M, groups.sensors, features,
         )  # fmt: skip
         return centre, size, heading, cls, features
 

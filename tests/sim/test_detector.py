@@ -172,6 +172,30 @@ def test_a_car_seen_by_two_rig_sensors_is_one_detection():
     assert set(dets.owner.tolist()) == {0}  # one object (and perhaps its second proposal)
 
 
+def test_completeness_counts_each_sensor_that_sees_an_object_once(monkeypatch):
+    import sim.detector as detector
+
+    np.testing.assert_array_equal(
+        detector.sensors_seeing(np.array([0, 1, 1, 2, 2]), np.array([0, 0, 1, 1, 2]), 3, 3),
+        [2, 2, 1],
+    )
+    # a car 35 m ahead of the bus, seen by both front corners: its completeness is its share
+    # of what those two sensors give together; counted against one sensor (before), it was
+    # twice that, and the bus's overlapping sensors made guardrail tiles look like cars
+    car = VehicleBox(7, EGO_X + 35.0, 4.0, 0.0, 4.5, 1.8, 1.5, 0.5)
+    cloud, poses = _cloud([car], rig=bus_6x32())
+    points = cloud.observed(poses)
+    cand = DETECTOR.candidates(points)
+    i = _only_candidate_on(cand, cloud, 7)
+    seen = np.unique(cloud.sensor_id[cand.point_candidate == i]).size
+    assert seen >= 2
+    shared = cand.features[i, FEATURES.index("completeness")]
+    monkeypatch.setattr(detector, "sensors_seeing", lambda sensor, group, m, s: np.ones(m))
+    single = DETECTOR.candidates(points).features[i, FEATURES.index("completeness")]
+    # the sensors multiply the expected count up to completeness_saturation (300 points)
+    assert 1.5 < single / shared <= seen
+
+
 def test_same_seed_same_detections_other_seed_other_scores():
     cloud, poses = _cloud([_car_ahead(25.0), _car_ahead(40.0, y_m=3.5, object_id=8)])
     points = cloud.observed(poses)
@@ -368,7 +392,8 @@ def test_compiled_boxes_equal_the_numpy_boxes_on_ties():
     )
     h = rng.uniform(0, 2, m * k)
     tile = rng.random(m) < 0.3  # tiles of masses: no length beyond a van's
-    groups = _Groups(counts, centroid, height_max, height_min, rng.random(m), tile)
+    sensors = rng.integers(1, 4, m).astype(np.float64)  # several of the three see some
+    groups = _Groups(counts, centroid, height_max, height_min, rng.random(m), tile, sensors)
     rect = _Rectangles(theta, lo, hi)
     plane = np.array([0.01, -0.02, -1.7])
     fast = DETECTOR._boxes(rect, groups, origins, plane, p, h, group)
