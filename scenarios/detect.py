@@ -36,17 +36,30 @@ def rig_sensor_poses(rig_name: str) -> np.ndarray:
     return np.stack([to_export @ pose for pose in rig.poses])
 
 
-def point_sources(points_file: Path, n_points: int) -> np.ndarray | None:
-    """Per-point ground-truth source codes of a frame, or None without a points file."""
+def point_column(points_file: Path, n_points: int, name: str) -> np.ndarray | None:
+    """One per-point column of a frame's ``points/*.npz`` (``source``: ground truth, for
+    evaluation only; ``sensor_id``: which of the rig's sensors saw the point, sensor data
+    a ``.bin`` does not carry), or None without a points file."""
     if not points_file.is_file():
         return None
     with np.load(points_file) as data:
-        source = data["source"]
-    if len(source) != n_points:
+        column = data[name]
+    if len(column) != n_points:
         raise InputError(
-            f"{points_file}: {len(source)} points, but the scan has {n_points}: not the same frame"
+            f"{points_file}: {len(column)} points, but the scan has {n_points}: not the same frame"
         )
-    return source
+    return column
+
+
+def scan_points(scan: np.ndarray, poses: np.ndarray, points_file: Path) -> SensorPoints:
+    """A ``.bin`` scan as the detector takes it, with each point's sensor from the frame's
+    points file when there is one (a rig's overlapping sensors count once each in a
+    candidate's completeness: :func:`sim.detector.sensors_seeing`)."""
+    points = SensorPoints.from_scan(scan, poses)
+    sensor = point_column(points_file, len(scan), "sensor_id")
+    if sensor is None:
+        return points
+    return SensorPoints(points.xyz_m, points.intensity, points.ring, sensor, points.sensor_to_frame)
 
 
 def source_counts(source: np.ndarray, point_detection: np.ndarray, owner: np.ndarray) -> list[dict]:
@@ -111,11 +124,12 @@ def detect_dataset(
         with open(tmp / "features.jsonl", "w") as side:
             for index, fid in enumerate(progress(ids) if progress else ids):
                 scan = read_velodyne(velodyne / f"{fid}.bin")
-                points = SensorPoints.from_scan(scan, poses)
+                points_file = data_dir / "points" / f"{fid}.npz"
+                points = scan_points(scan, poses, points_file)
                 dets = detector.detect(points, stream(seed, "detector", index))
                 labels, written = detection_labels(dets.boxes, export)
                 (tmp / f"{fid}.txt").write_text(format_labels(labels))
-                sources = point_sources(data_dir / "points" / f"{fid}.npz", len(scan))
+                sources = point_column(points_file, len(scan), "source")
                 _write_features(side, fid, dets, written, sources)
                 summary["frames"] += 1
                 summary["detections"] += len(labels)

@@ -174,3 +174,20 @@ def test_the_curve_objective_reproduces_the_paper_curve_on_a_small_sample():
     assert curve.max_error < 0.15 and curve.max_error < 0.6 * free.max_error
     with pytest.raises(InputError, match="objective"):
         fit_scores(sample, config.score, PAPER, rng, objective="tp-means")
+
+
+def test_a_rig_scan_is_detected_with_the_sensor_of_each_point(tmp_path):
+    from adathresh.types import InputError
+    from scenarios.detect import scan_points
+
+    scan = np.array([[10.0, 0.0, 0.5, 0.3], [10.0, 0.2, 0.5, 0.3], [5.0, 1.0, 0.4, 0.1]])
+    poses = np.stack([np.eye(4)] * 3)
+    # a .bin does not say which sensor saw a point; the frame's points file does
+    assert scan_points(scan, poses, tmp_path / "none.npz").sensor_id.tolist() == [0, 0, 0]
+    np.savez(tmp_path / "p.npz", sensor_id=np.array([0, 2, 1], np.uint8))
+    points = scan_points(scan, poses, tmp_path / "p.npz")
+    assert points.sensor_id.tolist() == [0, 2, 1]
+    np.testing.assert_array_equal(points.xyz_m, scan[:, :3].astype(np.float32))
+    np.savez(tmp_path / "short.npz", sensor_id=np.array([0, 2], np.uint8))
+    with pytest.raises(InputError, match="not the same frame"):
+        scan_points(scan, poses, tmp_path / "short.npz")
