@@ -44,7 +44,8 @@ docs: install
 
 # Also reruns the benchmarks whose timings the README quotes (about a minute).
 docs-timings: install
-	$(PY) -m scenarios.docs --timings
+	$(PY) -m benchmarks.timings
+	$(PY) -m scenarios.docs
 
 # The mock detector's Table 1 and clutter tables (docs/detector.json), then the README.
 docs-detector: install

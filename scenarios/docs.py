@@ -1,7 +1,7 @@
 """``make docs``: the figures and the README tables that come from the code.
 
     python -m scenarios.docs            # or: make docs
-    python -m scenarios.docs --timings  # or: make docs-timings (reruns the benchmarks, ~6 min)
+    python -m benchmarks.timings        # or: make docs-timings (reruns the benchmarks, ~6 min)
 
 writes ``docs/figures/*.png`` with the numbers each is drawn from beside it
 (``*.json``, see :mod:`scenarios.weather_figures`), records the replay of the
@@ -17,8 +17,10 @@ Each block's text is :data:`BLOCKS` ``[NAME]()``. ``tests/scenarios/test_docs.py
 recomputes the figures' numbers and the blocks and fails when a committed
 figure or table no longer matches the code, so the docs cannot go stale
 silently. Timings cannot be recomputed in a test; the README quotes them
-only from the record ``docs/timings.json`` that ``--timings`` writes (with
-the commit and the machine), never by hand.
+only from the record ``docs/timings.json`` that :mod:`benchmarks.timings`
+writes (with the commit and the machine), never by hand; the benchmarks
+import the project, not the reverse, so ``make docs`` works from an installed
+package too.
 """
 
 from __future__ import annotations
@@ -45,15 +47,6 @@ CLOSED_LOOP = ROOT / "docs" / "closed_loop.json"
 FIDELITY = ROOT / "docs" / "fidelity.json"
 """The record of ``python -m scenarios.fidelity`` on the real KITTI frames (README "Fidelity")."""
 KITTI_REAL = ROOT.parent / "shared" / "data" / "kitti_real"
-TIMING_MODULES = (
-    "bench_raycast",
-    "bench_sim",
-    "bench_adathresh",
-    "bench_export",
-    "bench_loop",
-    "bench_startup",
-)
-"""Benchmark modules whose timings the README quotes (``--timings`` reruns them)."""
 
 _BLOCK = re.compile(
     r"(<!-- generated: (?P<name>[\w-]+) \(make docs\) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)",
@@ -83,26 +76,6 @@ def _duration(value_s: float) -> str:
     if value_s >= 1e-3:
         return f"{value_s * 1e3:.3g} ms"
     return f"{value_s * 1e6:.3g} us"
-
-
-def measure_timings() -> dict:
-    """Run the benchmarks the README quotes (:data:`TIMING_MODULES`) and return their record."""
-    import importlib
-    from datetime import UTC, datetime
-
-    from benchmarks.__main__ import machine
-    from scenarios.manifest import code_version
-
-    results = []
-    for name in TIMING_MODULES:
-        log.info("running benchmarks.%s", name)
-        results += importlib.import_module(f"benchmarks.{name}").run()
-    return {
-        "code_version": code_version(),
-        "machine": machine(),
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        "results": results,
-    }
 
 
 def timings_table() -> str:
@@ -324,18 +297,8 @@ def main(argv: list[str] | None = None) -> int:
         default=KITTI_REAL,
         help=f"the real KITTI frames the fidelity record compares with (default: {KITTI_REAL})",
     )
-    parser.add_argument(
-        "--timings",
-        action="store_true",
-        help=f"also rerun the benchmarks the README quotes and record them in {TIMINGS}",
-    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
-    if args.timings:
-        from adathresh.atomic import write_json_atomic
-
-        write_json_atomic(TIMINGS, measure_timings())
-        log.info("wrote %s", TIMINGS)
     for path in write_figures(args.figures):
         log.info("wrote %s and its numbers", path)
     if (args.kitti / "label_2").is_dir():
