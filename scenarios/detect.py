@@ -81,8 +81,10 @@ def detect_dataset(
     fov: str = "front",
     force: bool = False,
     progress=None,
+    command_line: list[str] | None = None,
 ) -> dict:
-    """Detect objects in every frame of a dataset and write the results (all or nothing).
+    """Detect objects in every frame of a dataset and write the results (all or nothing,
+    with a ``manifest.json`` of the detector configuration, rig, seed and view).
 
     Parameters
     ----------
@@ -121,6 +123,11 @@ def detect_dataset(
     summary = {"frames": 0, "detections": 0, "by_class": {}}
 
     def write(tmp: Path):
+        from scenarios.manifest import config_to_dict, make_manifest, write_manifest
+
+        parameters = {"data": str(data_dir), "config": config_to_dict(config), "rig": rig,
+                      "fov": fov}  # fmt: skip
+        write_manifest(tmp, make_manifest("detect", parameters, {"detector": seed}, command_line))
         with open(tmp / "features.jsonl", "w") as side:
             for index, fid in enumerate(progress(ids) if progress else ids):
                 scan = read_velodyne(velodyne / f"{fid}.bin")

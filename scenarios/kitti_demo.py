@@ -31,15 +31,25 @@ CLASSES = ("Car",)
 
 
 def run_demo(
-    out_dir, n_frames: int = 300, seed: int = 0, progress=None, force: bool = False
+    out_dir,
+    n_frames: int = 300,
+    seed: int = 0,
+    progress=None,
+    force: bool = False,
+    command_line: list[str] | None = None,
 ) -> dict:
-    """Run the demo into ``out_dir`` (all or nothing) and return the table, rows and files."""
+    """Run the demo into ``out_dir`` (all or nothing, with its ``manifest.json``) and return
+    the table, rows and files."""
+    from scenarios.manifest import make_manifest, write_manifest
+
     out = Path(out_dir)
     rng_data, rng_fit = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     result: dict = {}
 
     def write(tmp: Path) -> None:
         result.update(_demo(tmp, n_frames, seed, rng_data, rng_fit, progress))
+        manifest = make_manifest("kitti-demo", {"frames": n_frames}, {"demo": seed}, command_line)
+        write_manifest(tmp, manifest)
 
     write_tree_atomic(out, write, force)
     files = {name: out / rel for name, rel in result.pop("files").items()}

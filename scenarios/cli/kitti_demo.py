@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from scenarios.cli.common import count, output_option, progress, seed
 
 NAME = "kitti-demo"
@@ -23,6 +25,7 @@ def run(args) -> int:
         seed=args.seed,
         progress=progress(args, "evaluating", "settings"),
         force=args.force,
+        command_line=sys.argv,
     )
     print(result["table"])
     print(f"\n{result['note']}")

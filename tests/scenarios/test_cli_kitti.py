@@ -246,3 +246,7 @@ def test_demo_end_to_end(tmp_path, capsys):
     precisions = [rows[f"single {t}"]["precision"] for t in ("0.3", "0.5", "0.7")]
     assert recalls == sorted(recalls, reverse=True) and precisions == sorted(precisions)
     assert (tmp_path / "demo" / "curve.png").exists()
+    from scenarios.manifest import read_manifest
+
+    manifest = read_manifest(tmp_path / "demo", "kitti-demo")
+    assert manifest["parameters"] == {"frames": 40} and manifest["seeds"] == {"demo": 0}

@@ -9,7 +9,7 @@ import pytest
 
 from adathresh.kitti.io import read_calib, read_labels
 from scenarios.cli import main
-from sim.detector import DetectorConfig, FileDetector
+from sim.detector import DetectorConfig, FileDetector, default_config
 from sim.lidar import car_1x32
 from tests.scenarios.helpers import one_line_error, run
 
@@ -40,6 +40,14 @@ def test_detect_writes_scored_kitti_files_that_eval_reads(highway, capsys):
     assert code == 0
     result = json.loads(out)
     assert result["overall"]["tp_det"] > 0  # real cars are found
+    # the output says how it was made: the detector's full configuration, rig, seed, view
+    from scenarios.manifest import config_from_dict, read_manifest
+
+    manifest = read_manifest(highway / "det", "detect")
+    params = manifest["parameters"]
+    assert params["rig"] == "car_1x32" and params["fov"] == "360"
+    assert manifest["seeds"] == {"detector": 0}
+    assert config_from_dict(DetectorConfig, params["config"]) == default_config("car_1x32")
 
 
 def test_detections_do_not_depend_on_ground_truth_files(highway, tmp_path):
