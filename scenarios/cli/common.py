@@ -141,6 +141,13 @@ class _Resume(argparse.Action):
         namespace.output_kind = None
 
 
+RESUMABLE_OUTPUT = (
+    "output directory: manifest.json first, one record per finished episode in "
+    "records.jsonl, the summaries at the end (an interrupted one is finished by --resume)"
+)
+"""``-o`` help of the commands whose output is resumable rather than all or nothing."""
+
+
 def resume_option(p: argparse.ArgumentParser, what: str) -> None:
     """``--resume``: finish an interrupted ``what`` in ``-o`` (records kept, none twice)."""
     p.add_argument(

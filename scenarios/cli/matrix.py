@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import sys
 
-from scenarios.cli.common import backend, backend_options, output_option, progress, resume_option
+from scenarios.cli.common import (
+    RESUMABLE_OUTPUT,
+    backend,
+    backend_options,
+    output_option,
+    progress,
+    resume_option,
+)
 
 NAME = "matrix"
 HELP = "run the scenario matrix (catalogue x filters): invariants, golden metrics, records"
@@ -36,7 +43,7 @@ def add_arguments(p) -> None:
     )
     backend_options(p)
     resume_option(p, "matrix")
-    output_option(p, "dir", "OUTDIR")
+    output_option(p, "dir", "OUTDIR", help=RESUMABLE_OUTPUT)
 
 
 def run(args) -> int:

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import sys
 
-from scenarios.cli.common import count, output_option, progress, resume_option, seeds
+from scenarios.cli.common import (
+    RESUMABLE_OUTPUT,
+    count,
+    output_option,
+    progress,
+    resume_option,
+    seeds,
+)
 
 NAME = "run"
 HELP = "closed-loop episodes: the filtered detections drive the ego; brakes per 1000 km"
@@ -126,7 +133,7 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--workers", type=count, default=1, help="worker processes")
     resume_option(p, "run")
-    output_option(p, "dir", "OUTDIR")
+    output_option(p, "dir", "OUTDIR", help=RESUMABLE_OUTPUT)
 
 
 def scenario_entry(args, catalog):

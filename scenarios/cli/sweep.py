@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from scenarios.cli.common import (
+    RESUMABLE_OUTPUT,
     backend,
     backend_options,
     count,
@@ -103,7 +104,7 @@ def add_arguments(p) -> None:
     )
     backend_options(p)
     resume_option(p, "sweep")
-    output_option(p, "dir", "DIR")
+    output_option(p, "dir", "DIR", help=RESUMABLE_OUTPUT)
 
 
 def run(args) -> int:
