@@ -221,12 +221,14 @@ def apply_directory(
     out_dir,
     force: bool = False,
     mode: DistanceMode = "horizontal",
+    also_write: Callable[[Path], None] | None = None,
 ) -> dict:
     """Filter every detection file of a loaded directory (:func:`load_detections`) into ``out_dir``.
 
     Kept lines are copied byte for byte. Everything is read and checked before
     anything is written, and the output directory appears complete or not at
-    all.
+    all; ``also_write(tmp)`` adds files to it before it appears (the command
+    line's ``manifest.json``).
 
     Returns
     -------
@@ -238,6 +240,8 @@ def apply_directory(
     def write(tmp: Path):
         for fid, obj in kept.items():
             (tmp / f"{fid}.txt").write_text("".join(line + "\n" for line in obj.lines))
+        if also_write is not None:
+            also_write(tmp)
 
     write_tree_atomic(Path(out_dir), write, force)
     return {

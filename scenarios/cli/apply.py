@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from scenarios.cli.common import (
     distance_options,
     label_dir_options,
@@ -29,7 +31,17 @@ def run(args) -> int:
     model = threshold_model(args, args.params)
     dets = load_detections(args.det, args.calib, progress(args, "reading detections", "files"))
     warn_unknown_types(args, args.det, dets.det)
-    summary = apply_directory(dets, model, args.output, args.force, args.distance)
+
+    def manifest(tmp):
+        from adathresh.params import model_to_dict
+        from scenarios.manifest import make_manifest, write_manifest
+
+        calib = None if args.calib is None else str(args.calib)
+        parameters = {"det": str(args.det), "calib": calib, "params": model_to_dict(model),
+                      "distance": args.distance}  # fmt: skip
+        write_manifest(tmp, make_manifest("apply", parameters, {}, sys.argv))
+
+    summary = apply_directory(dets, model, args.output, args.force, args.distance, manifest)
     print(
         f"kept {summary['n_kept']} of {summary['n_in']} detections in "
         f"{summary['n_frames']} frames -> {args.output}"

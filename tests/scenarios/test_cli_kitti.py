@@ -5,7 +5,7 @@ import shutil
 
 import pytest
 
-from adathresh.params import load_model
+from adathresh.params import load_model, model_from_dict
 from tests.scenarios.helpers import one_line_error, run
 
 
@@ -31,8 +31,13 @@ def test_fit_apply_eval_round_trip(dataset, tmp_path, capsys):
         tmp_path / "filtered",
     )
     assert code == 0
-    files = sorted((tmp_path / "filtered").iterdir())
+    files = sorted((tmp_path / "filtered").glob("*.txt"))
     assert len(files) == 40
+    from scenarios.manifest import read_manifest
+
+    manifest = read_manifest(tmp_path / "filtered", "apply")  # how the files were filtered
+    assert load_model(params) == model_from_dict(manifest["parameters"]["params"])
+    assert manifest["parameters"]["distance"] == "horizontal"
     kept_lines = sum(len(f.read_text().splitlines()) for f in files)
     assert f"kept {kept_lines} of" in out
     # every kept line is an original line, byte for byte
