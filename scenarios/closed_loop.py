@@ -560,8 +560,10 @@ def run_episodes(
     backend = backend or Backend("local", workers)
     serial = backend.name == "local" and (backend.workers == 1 or len(specs) == 1)
     meter = _FrameMeter(progress, specs, serial)
-    runner = EpisodeRunner(details_dir is not None, None if frames_dir is None else str(frames_dir),
-                           meter.on_frame if serial else None)  # fmt: skip
+    # meter.on_frame is None unless the episodes run in this process
+    runner = EpisodeRunner(
+        details_dir is not None, None if frames_dir is None else str(frames_dir), meter.on_frame
+    )
     func = runner.serial if serial else runner
     for folder in (details_dir, frames_dir):
         if folder is not None:

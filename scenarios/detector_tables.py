@@ -37,12 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
+from adathresh.atomic import write_json_atomic
 from adathresh.kitti.dataset import evaluate, load_labelled_set
 from adathresh.kitti.io import objects_to_boxes, read_calib, read_labels, read_velodyne
 from adathresh.matching import iou_matrix
 from adathresh.thresholds import PAPER, ConstantThreshold
 from scenarios.calibrate import CALIBRATION_TRAFFIC
 from scenarios.detect import detect_dataset, rig_sensor_poses
+from scenarios.formatting import significant
 from scenarios.scan import ScanSpec, scan_dataset
 from sim.detector import DensityDetector, default_config
 from sim.scan import SensorPoints
@@ -58,10 +60,11 @@ TABLE1_RIGS = {"car_1x64": "KITTI's car (HDL-64E)", "car_1x32": "car (HDL-32E)",
                "bus_6x32": "bus (6 VLP-32C)"}  # fmt: skip
 
 BUSY = BUSY_HIGHWAY
+SINGLE_THRESHOLDS = (0.3, 0.5, 0.7)
+"""The paper's single thresholds (Table 1's rows and its per-distance pattern)."""
+
 FILTERS = {
-    "single 0.3": ConstantThreshold(0.3),
-    "single 0.5": ConstantThreshold(0.5),
-    "single 0.7": ConstantThreshold(0.7),
+    **{f"single {t:g}": ConstantThreshold(t) for t in SINGLE_THRESHOLDS},
     "paper": PAPER,
 }
 CLUTTER = {
@@ -86,13 +89,16 @@ def _dataset(root: Path, scenario: str, weather: str, seed: int, frames: int, ri
     return data
 
 
+def _table1_dataset(root: Path, rig: str, seed: int, frames: int) -> Path:
+    """One held-out run of ``rig`` in the calibration's traffic, clear air (scanned and
+    detected once per ``root``)."""
+    return _dataset(root, "highway-traffic", "clear", seed, frames, rig, CALIBRATION_TRAFFIC)
+
+
 def table1(root: Path, rig: str, seeds=HOLDOUT_SEEDS, frames: int = TABLE1_FRAMES) -> list[dict]:
     """Per filter on held-out frames of ``rig``: recall and precision as the devkit counts
     them at moderate, with every labelled car counting, and 3D AP (moderate, R40)."""
-    sets = [
-        _dataset(root, "highway-traffic", "clear", s, frames, rig, CALIBRATION_TRAFFIC)
-        for s in seeds
-    ]
+    sets = [_table1_dataset(root, rig, s, frames) for s in seeds]
     labelled = [load_labelled_set(d / "data" / "label_2", d / "det") for d in sets]
     rows = []
     for name, model in FILTERS.items():
@@ -123,8 +129,6 @@ def table1(root: Path, rig: str, seeds=HOLDOUT_SEEDS, frames: int = TABLE1_FRAME
 PATTERN_EDGES_M = tuple(range(0, 80, 10))
 """Distance bins of the per-distance pattern (the paper's 10 m bins)."""
 
-PATTERN_THRESHOLDS = (0.3, 0.5, 0.7)
-
 
 def distance_pattern(
     root: Path, rig: str, seeds=HOLDOUT_SEEDS, frames: int = TABLE1_FRAMES
@@ -135,22 +139,22 @@ def distance_pattern(
     ground truth, not matches), by horizontal distance from the sensor."""
     edges = np.asarray(PATTERN_EDGES_M, dtype=float)
     gt = np.zeros(len(edges) - 1, int)
-    det = np.zeros((len(PATTERN_THRESHOLDS), len(edges) - 1), int)
+    det = np.zeros((len(SINGLE_THRESHOLDS), len(edges) - 1), int)
     for s in seeds:
-        data = _dataset(root, "highway-traffic", "clear", s, frames, rig, CALIBRATION_TRAFFIC)
+        data = _table1_dataset(root, rig, s, frames)
         scan = data / "data"
         labelled = load_labelled_set(scan / "label_2", data / "det", scan / "calib")
         for truth, boxes in labelled.box_pairs(["Car"]):
             gt += np.histogram(np.hypot(*truth.centers[:, :2].T), edges)[0]
             d = np.hypot(*boxes.centers[:, :2].T)
-            for k, t in enumerate(PATTERN_THRESHOLDS):
+            for k, t in enumerate(SINGLE_THRESHOLDS):
                 det[k] += np.histogram(d[boxes.scores >= t], edges)[0]
     return [
         {
             "from_m": int(edges[i]),
             "to_m": int(edges[i + 1]),
             "ground_truth": int(gt[i]),
-            "detections": {f"{t:g}": int(det[k, i]) for k, t in enumerate(PATTERN_THRESHOLDS)},
+            "detections": {f"{t:g}": int(det[k, i]) for k, t in enumerate(SINGLE_THRESHOLDS)},
         }
         for i in range(len(edges) - 1)
     ]
@@ -376,7 +380,7 @@ def main(argv=None) -> int:
     )
     args = parser.parse_args(argv)
     record = measure(args.kitti_real if (args.kitti_real / "velodyne").is_dir() else None)
-    Path(args.output).write_text(json.dumps(record, indent=2) + "\n")
+    write_json_atomic(args.output, significant(record))
     sys.stdout.write(
         format_table1(record) + "\n" + format_pattern(record) + "\n" + format_clutter(record)
         + "\n" + format_kitti_real(record)

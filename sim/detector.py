@@ -1301,8 +1301,8 @@ def score_features(
     shift : float
         Subtracted from the logit (a second proposal's ``duplicate_gap``).
     appearance : ndarray, shape (m,), optional
-        Per candidate, its object's persistent standard normal draw
-        (:func:`score_noise`), NaN where it has none.
+        Per candidate, its object's appearance draw in this frame
+        (:func:`object_appearance`, :func:`score_noise`), NaN where it has none.
 
     Returns
     -------

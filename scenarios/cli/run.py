@@ -17,13 +17,10 @@ NAME = "run"
 HELP = "closed-loop episodes: the filtered detections drive the ego; brakes per 1000 km"
 
 
-#: The options that choose episodes, with their defaults: ``--from`` takes them all from a
-#: manifest instead.
-EPISODE_OPTIONS = {
-    "scenario": "highway-traffic", "param": None, "filter": None, "seeds": None, "rig": None,
-    "weather": None, "detector": "mock", "duration_s": None, "speed_mps": None, "lanes": None,
-    "vehicles": None, "stack": "production", "confirm": None, "reference": None,
-}  # fmt: skip
+EPISODE_OPTIONS = ("scenario", "param", "filter", "seeds", "rig", "weather", "detector",
+                   "duration_s", "speed_mps", "lanes", "vehicles", "stack", "confirm",
+                   "reference")  # fmt: skip
+"""The options that choose episodes: ``--from`` takes them all from a manifest instead."""
 
 
 def add_arguments(p) -> None:
@@ -134,6 +131,8 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=count, default=1, help="worker processes")
     resume_option(p, "run")
     output_option(p, "dir", "OUTDIR", help=RESUMABLE_OUTPUT)
+    # what --from compares the episode options with: the parser's own defaults
+    p.set_defaults(episode_defaults={name: p.get_default(name) for name in EPISODE_OPTIONS})
 
 
 def scenario_entry(args, catalog):
@@ -230,7 +229,7 @@ def _from_manifest(args):
 
     typed = [
         "--" + name.replace("_", "-")
-        for name, default in EPISODE_OPTIONS.items()
+        for name, default in args.episode_defaults.items()
         if getattr(args, name) != default
     ]
     if typed:
