@@ -90,6 +90,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from scipy.special import ndtri
@@ -130,6 +131,15 @@ LONE_FACE_DEPTH_M = 0.3
 
 #: Lowest points this high above the ground cost nothing in the score (bumpers, trailers).
 FLOATING_FREE_M = 0.5
+
+#: Points this far above a template's cabin height are on its cabin (windows, roof), not on
+#: the lid of its lower body at that height (five times the 2 cm of a point's height error:
+#: range noise and the ground plane's).
+CABIN_MARGIN_M = 0.1
+
+#: Cabin points that must reach as near as the one a box is anchored on (a speck of rain or
+#: fog merged into a car's cluster is no cabin).
+CABIN_FACE_POINTS = 3
 
 
 # ------------------------------------------------------------------- config
@@ -215,13 +225,26 @@ class ClusterConfig(Config):
 
 @dataclass(frozen=True)
 class Template(Config):
-    """A class's mean box size (length along the heading, width, height)."""
+    """A class's mean box size (length along the heading, width, height) and body profile.
+
+    The profile is a cabin (windows and roof) on a lower body, as the
+    simulated bodies have (:data:`sim.scene.BODY_SHAPES`): the cabin starts
+    ``cabin_height_m`` above the ground and its end faces sit at least
+    ``cabin_inset_m`` inside the body's (the nearer of rear and front; 0: a
+    box without a cabin, a truck's or a bus's). A detector learns the shape
+    of what it finds: points on a car's rear window mean its bumper is
+    farther out (:func:`cabin_anchored_centres`).
+    """
 
     prefix = "detector.template"
 
     length_m: float = param(4.5, "m", "length", low=0.1, high=30)
     width_m: float = param(1.8, "m", "width", low=0.1, high=10)
     height_m: float = param(1.5, "m", "height", low=0.1, high=10)
+    cabin_height_m: float = param(0.0, "m", "height where the cabin starts", low=0, high=10)
+    cabin_inset_m: float = param(
+        0.0, "m", "cabin's end faces inside the body's (0: no cabin)", low=0, high=10
+    )
 
 
 @dataclass(frozen=True)
@@ -234,18 +257,25 @@ class TemplateConfig(Config):
 
     prefix = "detector.templates"
 
-    Car: Template = nested(lambda: Template(4.5, 1.8, 1.5))
-    Van: Template = nested(lambda: Template(5.2, 2.0, 2.0))
+    Car: Template = nested(lambda: Template(4.5, 1.8, 1.5, 0.9, 0.7875))
+    Van: Template = nested(lambda: Template(5.2, 2.0, 2.0, 1.0, 0.234))
     Truck: Template = nested(lambda: Template(12.0, 2.5, 3.5))
     Bus: Template = nested(lambda: Template(12.0, 2.55, 3.2))
 
+    NAMES: ClassVar[tuple[str, ...]] = ("Car", "Van", "Truck", "Bus")
+
     def table(self) -> tuple[np.ndarray, np.ndarray]:
         """Class names (m,) and sizes (m, 3) as arrays."""
-        names = ("Car", "Van", "Truck", "Bus")
         sizes = np.array(
-            [[t.length_m, t.width_m, t.height_m] for t in (getattr(self, n) for n in names)]
+            [[t.length_m, t.width_m, t.height_m] for t in (getattr(self, n) for n in self.NAMES)]
         )
-        return np.array(names), sizes
+        return np.array(self.NAMES), sizes
+
+    def cabins(self) -> np.ndarray:
+        """Per class, its cabin's height and inset (m, 2), metres."""
+        return np.array(
+            [[t.cabin_height_m, t.cabin_inset_m] for t in (getattr(self, n) for n in self.NAMES)]
+        )
 
 
 @dataclass(frozen=True)
@@ -1575,6 +1605,7 @@ class DensityDetector:
         if not isinstance(self.config, DetectorConfig):
             raise InputError("detector: expected a DetectorConfig")
         self._class_names, self._class_sizes = self.config.templates.table()
+        self._cabins = self.config.templates.cabins()
 
     def detect(
         self,
@@ -1862,6 +1893,9 @@ class DensityDetector:
         cx, cy = c_l * ch - c_w * sh, c_l * sh + c_w * ch
         ground_z = cx * plane[0] + cy * plane[1] + plane[2]
         centre = np.column_stack([cx, cy, ground_z + size[:, 2] / 2])
+        centre = cabin_anchored_centres(
+            centre, size[:, 0], heading, self._cabins[cls], groups.tile, p, h, group, sensor_xy
+        )
 
         # Surface spread: median distance of the points to the box's nearest face, its
         # roof included (a sensor above a car, a bus's, sees its roof).
@@ -1928,6 +1962,9 @@ class DensityDetector:
         ch, sh = np.cos(heading), np.sin(heading)
         centre = np.empty((m, 3))
         _centre_kernel(spans, size, sensor_xy, ch, sh, plane, centre)
+        centre = cabin_anchored_centres(
+            centre, size[:, 0], heading, self._cabins[cls], groups.tile, p, h, group, sensor_xy
+        )
         surface = surface_spread(p, h, group, counts, centre, ch, sh, size)
         mount = origins[nearest, 2] - (sensor_xy @ plane[:2] + plane[2])
         features = np.empty((m, len(FEATURES)))
@@ -1940,6 +1977,101 @@ class DensityDetector:
             cfg.score.completeness_saturation, LONE_FACE_DEPTH_M, groups.sensors, features,
         )  # fmt: skip
         return centre, size, heading, cls, features
+
+
+def cabin_anchored_centres(
+    centre: np.ndarray,
+    length_m: np.ndarray,
+    heading: np.ndarray,
+    cabin: np.ndarray,
+    tile: np.ndarray,
+    xyz: np.ndarray,
+    height: np.ndarray,
+    group: np.ndarray,
+    sensor_xy: np.ndarray,
+) -> np.ndarray:
+    """Box centres moved toward the sensor where the cabin shows the body's end is nearer.
+
+    A box drawn from a partial view starts at its points' near edge (the
+    unseen part extends away from the sensor). A sensor high above a car
+    close ahead (a bus's, 3.3 m up, at 5-8 m) sees the car's rear through
+    one or two beams, whose hits climb from the bumper over the lid onto
+    the rear window as the gap closes: the near edge stays or retreats up
+    to the cabin's inset while the car comes nearer, and a tracker reads
+    a stopped car as driving off, then closing in. The body's end lies at
+    least the template's ``cabin_inset_m`` beyond any point of its cabin (a
+    point more than :data:`CABIN_MARGIN_M` above ``cabin_height_m``), so
+    the near face is the nearer of the nearest point and the
+    :data:`CABIN_FACE_POINTS`-th nearest cabin point less the inset, and the
+    box moves out to it as far as its far face still covers its points.
+    Only where those cabin points reach nearer than any point below the
+    lid (a point more than the margin below ``cabin_height_m``): a lower
+    body in view shows where the body ends, and a vertical rear, a
+    hatchback's or a box's, is not taken for a cabin. Boxes whose points
+    span their length, tiles of a mass and classes without a cabin are
+    unchanged.
+
+    Parameters
+    ----------
+    centre : ndarray, shape (m, 3)
+    length_m : ndarray, shape (m,)
+        The boxes' lengths along ``heading``.
+    heading : ndarray, shape (m,)
+        Radians.
+    cabin : ndarray, shape (m, 2)
+        Per box, its template's cabin height and inset (:meth:`TemplateConfig.cabins`), m.
+    tile : ndarray of bool, shape (m,)
+    xyz, height, group : ndarray, shapes (k, 3), (k,), (k,)
+        The candidates' points grouped by candidate, their heights above
+        the ground (m) and candidates.
+    sensor_xy : ndarray, shape (m, 2)
+        Each candidate's nearest sensor.
+
+    Returns
+    -------
+    ndarray, shape (m, 3)
+    """
+    m = len(centre)
+    ch, sh = np.cos(heading), np.sin(heading)
+    u = xyz[:, 0] * ch[group] + xyz[:, 1] * sh[group]
+    inset = np.where(tile, 0.0, cabin[:, 1])
+    body = (height < cabin[group, 0] - CABIN_MARGIN_M) & (inset[group] > 0)
+    on_cabin = (height > cabin[group, 0] + CABIN_MARGIN_M) & (inset[group] > 0)
+    lo, hi = _kth_extremes(u, group, m, 1)
+    body_lo, body_hi = _kth_extremes(u[body], group[body], m, 1)
+    cabin_lo, cabin_hi = _kth_extremes(u[on_cabin], group[on_cabin], m, CABIN_FACE_POINTS)
+    # a lower body as near as the cabin shows where the body ends: no bound from the cabin
+    cabin_lo = np.where(cabin_lo < body_lo, cabin_lo - inset, np.inf)
+    cabin_hi = np.where(cabin_hi > body_hi, cabin_hi + inset, -np.inf)
+    middle = centre[:, 0] * ch + centre[:, 1] * sh
+    near_lo, near_hi = middle - length_m / 2, middle + length_m / 2
+    toward_lo = sensor_xy[:, 0] * ch + sensor_xy[:, 1] * sh < middle
+    # the near face out to the cabin's bound, as far as the far face still covers the points
+    shift = np.where(
+        toward_lo,
+        np.minimum(np.maximum(cabin_lo - near_lo, hi - near_hi), 0.0),
+        np.maximum(np.minimum(cabin_hi - near_hi, lo - near_lo), 0.0),
+    )
+    out = centre.copy()
+    out[:, 0] += shift * ch
+    out[:, 1] += shift * sh
+    return out
+
+
+def _kth_extremes(values: np.ndarray, group: np.ndarray, m: int, k: int):
+    """Per group, its ``k``-th smallest and ``k``-th largest value, shapes (m,) each
+    (``+inf`` and ``-inf`` for groups with fewer than ``k`` values)."""
+    low, high = np.full(m, np.inf), np.full(m, -np.inf)
+    if len(values) == 0:
+        return low, high
+    order = np.lexsort((values, group))
+    g, v = group[order], values[order]
+    counts = np.bincount(g, minlength=m)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    enough = np.flatnonzero(counts >= k)
+    low[enough] = v[first[enough] + k - 1]
+    high[enough] = v[first[enough] + counts[enough] - k]
+    return low, high
 
 
 def tile_keys(xy, label, tiled, tile_length_m, tile_width_m) -> tuple[np.ndarray, int]:

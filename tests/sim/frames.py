@@ -4,7 +4,7 @@ import numpy as np
 
 from sim.lidar import car_1x32, level_pose
 from sim.scan import PointCloud
-from sim.scene import SceneConfig, assemble, build_static
+from sim.scene import SceneConfig, VehicleBox, assemble, build_static
 from sim.sweep import merged_cloud, render_rig
 from sim.traffic import RoadGeometry
 from weather import WeatherContext, apply_weather
@@ -17,15 +17,20 @@ EGO_X = 500.0
 
 
 def render(
-    vehicles, rig=None, scene_config=BARE, seed=0, ego_x=EGO_X, weather=None
+    vehicles, rig=None, scene_config=BARE, seed=0, ego_x=EGO_X, weather=None, body=False
 ) -> tuple[PointCloud, np.ndarray]:
     """One frame of ``rig`` (default the car's HDL-32E) at ``(ego_x, 0)``, in the vehicle
-    frame, after ``weather`` (a spec text) when given; and the sensor poses (s, 4, 4)."""
+    frame, after ``weather`` (a spec text) when given; and the sensor poses (s, 4, 4).
+    With ``body`` the rig's vehicle occludes its sensors, as in the closed loop."""
     rig = car_1x32() if rig is None else rig
+    ego = None
+    if body:
+        ego = VehicleBox(0, ego_x - rig.reference_x_m, 0.0, 0.0, rig.vehicle_length_m,
+                         rig.vehicle_width_m, rig.vehicle_height_m, 0.0)  # fmt: skip
     scene = assemble(
         build_static(RoadGeometry.straight(3, length_m=2000), scene_config),
         list(vehicles),
-        None,
+        ego,
         window=(ego_x - 250, ego_x + 250),
     )
     pose = level_pose(ego_x, 0.0)

@@ -23,7 +23,7 @@ from sim.detector import (
 )
 from sim.lidar import bus_6x32
 from sim.scan import PointCloud, SensorPoints, Source
-from sim.scene import SceneConfig, VehicleBox
+from sim.scene import BODY_SHAPES, SHAPE_OF_CLASS, SceneConfig, VehicleBox
 from sim.traffic import VEHICLE_CLASSES
 from tests.sim.frames import BARE, EGO_X, render
 
@@ -54,10 +54,19 @@ def _noiseless_score(features, config=DETECTOR.config):
 
 def test_templates_are_the_simulated_vehicle_bodies():
     names, sizes = TemplateConfig().table()
+    cabins = TemplateConfig().cabins()
     kitti = {"car": "Car", "van": "Van", "truck": "Truck", "bus": "Bus"}
     for key, body in VEHICLE_CLASSES.items():
-        row = sizes[list(names).index(kitti[key])]
-        np.testing.assert_allclose(row, [body.length_m, body.width_m, body.height_m])
+        row = list(names).index(kitti[key])
+        np.testing.assert_allclose(sizes[row], [body.length_m, body.width_m, body.height_m])
+        # the cabin's height and its end faces' inset: the nearer of rear and front
+        shape = BODY_SHAPES[SHAPE_OF_CLASS[key]]
+        if shape.beltline < 1.0:
+            half, shift = shape.cabin_length / 2, shape.cabin_shift
+            inset = body.length_m * min(0.5 - half + shift, 0.5 - half - shift)
+            np.testing.assert_allclose(cabins[row], [shape.beltline * body.height_m, inset])
+        else:
+            assert cabins[row, 1] == 0.0
 
 
 def test_ground_plane_recovered_in_any_frame():

@@ -8,6 +8,7 @@ from sim.detector import (
     FEATURES,
     BoxConfig,
     DensityDetector,
+    cabin_anchored_centres,
     default_config,
     fit_rectangles,
     fit_rectangles_numpy,
@@ -144,6 +145,69 @@ def test_vehicle_like_cuts_at_vehicle_height():
     config = default_config().cluster
     assert vehicle_like(features, np.zeros(3, bool), config).tolist() == [True, True, False]
     assert vehicle_like(features, np.ones(3, bool), config).all()  # tiles of a mass
+
+
+def _rear_errors(config, rig, gaps_m) -> np.ndarray:
+    """Per gap, how far the box of a car stopped that far ahead of the rig's front bumper
+    starts beyond its true rear, m (the rig's body occludes its sensors)."""
+    detector, errors = DensityDetector(config), []
+    for k, gap in enumerate(gaps_m):
+        rear = rig.front_bumper_x_m + gap
+        car = VehicleBox(7, EGO_X + rear + 2.25, 0.0, 0.0, 4.5, 1.8, 1.5, 0.5, "car")
+        cloud, poses = render([car], rig=rig, seed=k, body=True)
+        det = detector.detect(cloud.observed(poses), np.random.default_rng(0))
+        on = det.point_detection[cloud.object_id == 7]
+        i = int(np.bincount(on[on >= 0]).argmax())
+        errors.append(det.boxes.centers[i, 0] - det.boxes.sizes[i, 0] / 2 - rear)
+    return np.array(errors)
+
+
+def test_the_bus_finds_a_stopped_cars_rear_where_its_beams_climb_over_the_lid():
+    # 3.5-12 m ahead of the bus, one or two of the front VLP-32C's lower beams reach a
+    # car's rear; as the gap closes their hits climb from the bumper over the lid onto the
+    # rear window, 0.8 m inside the body. Boxed from its nearest points, the car's rear
+    # stood still or retreated while the bus came nearer (a stopped car "driving off",
+    # then closing in: the bus's phantom brakes at the end of its stops). The cabin puts
+    # the rear within 0.4 m (two gaps where only the lid and the roof return: 0.35 m).
+    bus, gaps = bus_6x32(), np.arange(3.5, 12.01, 0.5)
+    config = default_config("bus_6x32")
+    errors = _rear_errors(config, bus, gaps)
+    assert np.abs(errors).max() < 0.4
+    t = config.templates
+    boxy = config.replace(templates=t.replace(Car=t.Car.replace(cabin_inset_m=0.0)))
+    off = _rear_errors(boxy, bus, gaps)
+    assert (off > 0.5).sum() >= 4  # without the cabin: the rear window taken for the rear
+
+
+def _cabin_moved(centre_x, length_m, x, h, sensor_x=0.0, cabin=(0.9, 0.8), tile=False):
+    """:func:`cabin_anchored_centres` of one box along x over points at ``x``, heights ``h``."""
+    x, h = np.asarray(x, float), np.asarray(h, float)
+    xyz = np.column_stack([x, np.zeros_like(x), h])
+    return cabin_anchored_centres(
+        np.array([[centre_x, 0.0, 0.75]]), np.array([length_m]), np.zeros(1),
+        np.array([cabin]), np.array([tile]), xyz, h,
+        np.zeros(len(x), np.int64), np.array([[sensor_x, 0.0]]),
+    )[0, 0]  # fmt: skip
+
+
+def test_cabin_anchored_centres_move_a_box_by_the_inset_only_where_the_cabin_says_so():
+    # A car box (4.5 m) anchored at its points' nearest, 10.0 m away on the lid (0.9 m
+    # high), with cabin points from 10.5 m; its cabin starts at 0.9 m, 0.8 m inside.
+    x = [10.0, 10.2, 10.5, 10.5, 10.6, 11.0]
+    h = [0.9, 0.9, 1.2, 1.3, 1.4, 1.45]
+    # the third-nearest cabin point at 10.6 m: the rear at 9.8 m, 0.2 m nearer
+    assert _cabin_moved(12.25, 4.5, x, h) == pytest.approx(9.8 + 2.25)
+    # a tile, a class without a cabin, a lower body as near as the cabin: unchanged
+    assert _cabin_moved(12.25, 4.5, x, h, tile=True) == 12.25
+    assert _cabin_moved(12.25, 4.5, x, h, cabin=(0.9, 0.0)) == 12.25
+    assert _cabin_moved(12.25, 4.5, x, [0.5, *h[1:]]) == 12.25
+    # a lower body seen only along the sides, beyond the cabin's face: the bound holds
+    assert _cabin_moved(12.25, 4.5, [*x, 12.5], [*h, 0.5]) == pytest.approx(9.8 + 2.25)
+    # seen from beyond (x = 30 m), anchored at the points' far end (11.0 m): the
+    # third-farthest cabin point at 10.5 m puts that end at 11.3 m at least
+    assert _cabin_moved(11.0 - 2.25, 4.5, x, h, sensor_x=30.0) == pytest.approx(11.3 - 2.25)
+    # a box no longer than its points' span cannot move
+    assert _cabin_moved(10.5, 1.0, x, h) == 10.5
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 2.3, 7.7, 13.1, 33.4, 61.9, 88.2])
