@@ -36,7 +36,12 @@ compensation), and the world's x axis runs along the road (DESIGN.md, 3), so
    change moves at about 1 m/s, rarely over 2; a lateral "velocity" of
    9 m/s is a detector's box jumping, not a vehicle).
 5. **Start tracks with a velocity.** An unassigned detection starts a track
-   at its anchor. Its velocity is never unknown: it starts from the prior
+   at its anchor, unless its centre lies within the footprint of a track
+   or of a better-scored new one (``births_outside_tracks``): two vehicles
+   cannot overlap, so it is a second box on an object already tracked (a
+   detector's duplicate or fragment, which would otherwise be a second
+   track jumping between the boxes on either side of the object, at
+   several m/s toward the ego). Its velocity is never unknown: it starts from the prior
    ``velocity_prior``: ``lane-flow`` takes the median along-lane speed of
    the confirmed tracks in the detection's lane, else the ego's speed (the
    flow it drives in), and 0 for a detection more than a lane width beyond
@@ -148,6 +153,9 @@ class TrackerConfig:
     max_lateral_speed_mps: float = param(
         3.0, "m/s", "bound on a track's lateral speed", low=0.0, high=50.0, low_open=True
     )
+    births_outside_tracks: bool = param(
+        True, "", "no new track where a track's footprint already stands", boolean=True
+    )
 
     def __post_init__(self):
         validate_fields(self, "TrackerConfig")
@@ -169,10 +177,12 @@ RAW_TRACKER = TrackerConfig(
     max_missed_frames=5,
     velocity_prior="stationary",
     prior_speed_sigma_mps=30.0,
+    births_outside_tracks=False,
 )
 """The raw stack's tracker: every detection is reported from its first frame
 with a stationary prior (a detection without history is planned as a
-stopped object), loose enough that the second hit's motion takes over."""
+stopped object), loose enough that the second hit's motion takes over, and
+a second box on an object is a second object."""
 
 
 def _array(value, name, dtype, shape, finite=True):
@@ -593,8 +603,11 @@ class Tracker:
         hit = np.zeros(len(state), bool)
         hit[matched] = True
 
-        # 5. new tracks from the unassigned detections, with a velocity prior
+        # 5. new tracks from the unassigned detections outside every track, with a velocity prior
         fresh = np.flatnonzero(owner < 0)
+        if config.births_outside_tracks:
+            standing = np.column_stack([anchors(mean[:, :, 0], box, -side), box])
+            fresh = outside_footprints(fresh, centres, detected_box, detections.scores, standing)
         new_side = np.where(centres[fresh, 0] >= observer_x, 1, -1).astype(np.int8)
         new_mean, new_covariance = self._births(
             anchors(centres[fresh], detected_box[fresh], new_side),
@@ -663,6 +676,62 @@ class Tracker:
         covariance[:, 0, 1, 1] = config.prior_speed_sigma_mps**2
         covariance[:, 1, 1, 1] = config.prior_lateral_speed_sigma_mps**2
         return mean, covariance
+
+
+def inside_footprint(xy: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Whether each point lies within each footprint, shape (n, k).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (n, 2)
+    footprint : ndarray, shape (k, 5)
+        Centre x, y, length, width (m) and yaw (rad) of each footprint.
+    """
+    d = xy[:, None, :] - footprint[None, :, :2]
+    c, s = np.cos(footprint[:, 4]), np.sin(footprint[:, 4])
+    along = d[..., 0] * c + d[..., 1] * s
+    across = -d[..., 0] * s + d[..., 1] * c
+    return (np.abs(along) <= footprint[:, 2] / 2) & (np.abs(across) <= footprint[:, 3] / 2)
+
+
+def outside_footprints(
+    fresh: np.ndarray,
+    centres: np.ndarray,
+    box_m: np.ndarray,
+    scores: np.ndarray,
+    standing: np.ndarray,
+) -> np.ndarray:
+    """The candidate births whose centre lies outside every track's footprint and every
+    better-scored candidate's (module docstring, step 5), in their original order.
+
+    Parameters
+    ----------
+    fresh : ndarray of int, shape (f,)
+        Rows of the frame's detections that no track took.
+    centres : ndarray, shape (D, 2)
+    box_m : ndarray, shape (D, 3)
+        The detections' length, width (m) and yaw (rad).
+    scores : ndarray, shape (D,)
+    standing : ndarray, shape (T, 5)
+        The tracks' footprints (:func:`inside_footprint`).
+
+    Returns
+    -------
+    ndarray of int
+    """
+    if len(fresh) == 0:
+        return fresh
+    free = ~inside_footprint(centres[fresh], standing).any(axis=1)
+    accepted: list[int] = []
+    for i in fresh[free][np.argsort(-scores[fresh[free]], kind="stable")]:
+        mine = np.column_stack([centres[[i]], box_m[[i]]])
+        others = np.column_stack([centres[accepted], box_m[accepted]])
+        if (
+            not inside_footprint(centres[[i]], others).any()
+            and not inside_footprint(centres[accepted], mine).any()
+        ):
+            accepted.append(int(i))
+    return np.sort(np.array(accepted, dtype=np.int64))
 
 
 def reported(state: TrackerState, detection: np.ndarray) -> Tracks:

@@ -23,6 +23,7 @@ from sim.tracking import (
     TrackerConfig,
     TrackerState,
     associate,
+    inside_footprint,
     lane_flow,
     min_cost_assignment,
     predict,
@@ -186,6 +187,36 @@ def test_a_new_track_starts_at_the_lane_flow_and_a_stopped_car_reads_stopped_aft
     # (beyond the road's edge at 3.5 + 1.75 m: standing, a guardrail or a hedge)
     assert lane_flow(np.array([0.0, 3.4, 5.0, 5.5]), np.array([0.1]), np.array([18.0]), LANES,
                      3.5, 25.0).tolist() == [18.0, 25.0, 25.0, 0.0]  # fmt: skip
+
+
+def test_a_second_box_on_a_tracked_car_starts_no_track():
+    # A stopped car 50 m ahead of the ego at 10 m/s, boxed every frame, and a duplicate
+    # box 1.5 m before or behind it (the detector's second proposal) in 2 of 3 frames,
+    # its side flipping: the closed loop's bus at 50-75 m. The duplicates, once a track,
+    # jump 3 m between frames: a second track closing at several m/s (the bus's partial
+    # brakes on a stopped car 50 m ahead, 4 s early).
+    frames = []
+    for k in range(30):
+        car = (50.0, 0.0)
+        shift = 1.5 if (k // 3) % 2 else -1.5
+        frames.append([car, (50.0 + shift, 0.0)] if k % 3 else [car])
+    out = run(frames, ego_speed=10.0)
+    assert all(t.track_ids.tolist() == [0] for t in out[2:])
+    assert max(abs(t.velocity_mps[0, 0]) for t in out[6:]) < 0.5
+    doubled = run(frames, TrackerConfig(births_outside_tracks=False), ego_speed=10.0)
+    second = [t.velocity_mps[t.track_ids != 0, 0] for t in doubled]
+    assert max(np.abs(v).max() for v in second if len(v)) > 3.0  # the duplicates' track
+    # two cars 1 m apart in a lane, seen together from the first frame: two tracks
+    pair = run([[(40.0, 0.0), (45.5, 0.0)]] * 4, ego_speed=0.0)
+    assert pair[-1].track_ids.tolist() == [0, 1]
+
+
+def test_inside_footprint_of_a_yawed_box():
+    # a 4 x 2 m footprint at (10, 5) yawed 90 deg: 4 m along y, 2 m along x
+    footprint = np.array([[10.0, 5.0, 4.0, 2.0, math.pi / 2]])
+    points = np.array([[10.0, 6.9], [10.9, 5.0], [11.1, 5.0], [10.0, 7.1]])
+    assert inside_footprint(points, footprint)[:, 0].tolist() == [True, True, False, False]
+    assert inside_footprint(points, np.zeros((0, 5))).shape == (4, 0)
 
 
 def test_confirmation_needs_n_hits_within_m_frames_of_birth():
