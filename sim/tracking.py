@@ -41,7 +41,8 @@ compensation), and the world's x axis runs along the road (DESIGN.md, 3), so
    :data:`OVERLAP_MARGIN_M`): two vehicles cannot overlap, so it is a
    second box on an object already tracked (a detector's duplicate or
    fragment, which would otherwise be a second track jumping between the
-   boxes on either side of the object, at several m/s toward the ego). Its velocity is never unknown: it starts from the prior
+   boxes on either side of the object, at several m/s toward the ego).
+   Its velocity is never unknown: it starts from the prior
    ``velocity_prior``: ``lane-flow`` takes the median along-lane speed of
    the confirmed tracks in the detection's lane, else the ego's speed (the
    flow it drives in), and 0 for a detection more than a lane width beyond
