@@ -72,7 +72,7 @@ def test_the_bus_stops_for_a_stopped_car_where_it_still_sees_it():
     spec = replace(_stopped_car("bus_6x32", 120.0, "paper", seed=1, speed=14.0))
     record = run_episode(spec)
     assert record.error is None and record.collisions == 0
-    assert record.peak_decel_mps2 > 1.5  # beyond the bus's comfort: it was needed
+    assert record.stopped_s > 0.0  # it came to a stop behind the car
 
 
 def test_records_carry_identity_metrics_and_wall_clock_keys():
