@@ -2033,12 +2033,17 @@ def cabin_anchored_centres(
     """
     m = len(centre)
     ch, sh = np.cos(heading), np.sin(heading)
-    u = xyz[:, 0] * ch[group] + xyz[:, 1] * sh[group]
     inset = np.where(tile, 0.0, cabin[:, 1])
-    body = (height < cabin[group, 0] - CABIN_MARGIN_M) & (inset[group] > 0)
-    on_cabin = (height > cabin[group, 0] + CABIN_MARGIN_M) & (inset[group] > 0)
-    lo, hi = _kth_extremes(u, group, m, 1)
-    body_lo, body_hi = _kth_extremes(u[body], group[body], m, 1)
+    # only a box with a cabin whose points leave room along its length can move
+    mine = np.flatnonzero((inset > 0)[group])
+    if len(mine) == 0:
+        return centre
+    xyz, height, group = xyz[mine], height[mine], group[mine]
+    u = xyz[:, 0] * ch[group] + xyz[:, 1] * sh[group]
+    lo, hi = _grouped_extremes(u, group, m)
+    body = height < cabin[group, 0] - CABIN_MARGIN_M
+    on_cabin = height > cabin[group, 0] + CABIN_MARGIN_M
+    body_lo, body_hi = _grouped_extremes(u[body], group[body], m)
     cabin_lo, cabin_hi = _kth_extremes(u[on_cabin], group[on_cabin], m, CABIN_FACE_POINTS)
     # a lower body as near as the cabin shows where the body ends: no bound from the cabin
     cabin_lo = np.where(cabin_lo < body_lo, cabin_lo - inset, np.inf)
@@ -2056,6 +2061,18 @@ def cabin_anchored_centres(
     out[:, 0] += shift * ch
     out[:, 1] += shift * sh
     return out
+
+
+def _grouped_extremes(values: np.ndarray, group: np.ndarray, m: int):
+    """Per group, the smallest and the largest value, shapes (m,) each (``+inf`` and
+    ``-inf`` for groups without values); ``group`` runs in contiguous blocks."""
+    low, high = np.full(m, np.inf), np.full(m, -np.inf)
+    if len(values) == 0:
+        return low, high
+    starts = np.flatnonzero(np.concatenate([[True], group[1:] != group[:-1]]))
+    low[group[starts]] = np.minimum.reduceat(values, starts)
+    high[group[starts]] = np.maximum.reduceat(values, starts)
+    return low, high
 
 
 def _kth_extremes(values: np.ndarray, group: np.ndarray, m: int, k: int):
