@@ -9,6 +9,10 @@ A configuration class is a frozen dataclass whose fields are declared with
 * the help text (:func:`parameter_table`), so that help, parser and
   validation never disagree.
 
+A value that is not a configuration field (a function's argument, a field
+of a record) is checked by :func:`checked_number` with the same rules and
+messages.
+
 Weather models (``weather.params``) and traffic situations
 (``sim.traffic.situations``) are declared this way. The module imports no
 numpy, so that ``adathresh --help`` can list every parameter instantly.
@@ -17,6 +21,7 @@ numpy, so that ``adathresh --help`` can list every parameter instantly.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 
 from adathresh.errors import InputError
@@ -159,18 +164,56 @@ def validated(name: str, f, value):
         if not isinstance(value, bool):
             raise InputError(f"{name}: expected true or false, got {value!r}")
         return value
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{name}: expected a number in {valid_range_text(f)}, got {value!r}")
+    return _number(name, value, meta["bounds"], meta["integer"], valid_range_text(f))
+
+
+def checked_number(
+    name: str,
+    value,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    integer: bool = False,
+):
+    """``value`` as a finite float (an int with ``integer``) within the bounds.
+
+    Parameters
+    ----------
+    name : str
+        How errors name the value (``"ego_speed_mps"``, ``"EpisodeRecord.seed"``).
+    value : real
+        Bools, strings, NaN and infinities are rejected.
+    low, high, low_open, high_open, integer
+        As :func:`param` declares them.
+
+    Raises
+    ------
+    InputError
+        Naming ``name`` and the valid range.
+    """
+    bounds = Bounds(low, high, low_open, high_open)
+    valid = f"{'integer in ' if integer else ''}{bounds}"
+    if isinstance(value, numbers.Real) and math.isinf(value):
+        raise InputError(f"{name}: {value} is not allowed; valid: {valid}")
+    return _number(name, value, bounds, integer, valid)
+
+
+def _number(name: str, value, bounds: Bounds, integer: bool, valid: str):
+    """:func:`validated` of a number: ``value`` as an int or float within ``bounds``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name}: expected a number in {valid}, got {value!r}")
     if math.isnan(value):
-        raise InputError(f"{name}: NaN is not allowed; valid: {valid_range_text(f)}")
-    if meta["integer"]:
+        raise InputError(f"{name}: NaN is not allowed; valid: {valid}")
+    if integer:
         if not float(value).is_integer():
-            raise InputError(f"{name}: expected an integer in {valid_range_text(f)}, got {value}")
+            raise InputError(f"{name}: expected an integer in {valid}, got {value}")
         value = int(value)
     else:
         value = float(value)
-    if not meta["bounds"].contains(value):
-        raise InputError(f"{name}: {describe_value(value)} is outside {valid_range_text(f)}")
+    if not bounds.contains(value):
+        raise InputError(f"{name}: {describe_value(value)} is outside {valid}")
     return value
 
 

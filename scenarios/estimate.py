@@ -61,11 +61,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import stats
 
+from adathresh.registry import param, validate_fields
 from adathresh.types import InputError
 from scenarios.conditions import Prior
 from scenarios.records import EpisodeRecord
-from scenarios.search import cem_update
-from sim.checks import Range, validate
+from scenarios.search import cem_update, elite_fraction_param, initial_std_param, smoothing_param
 
 #: What an estimate counts, and the record field that counts it.
 TARGETS = {"phantom": "phantom_brakes", "missed": "missed_dangerous", "collision": "collisions"}
@@ -161,32 +161,26 @@ class EstimateConfig:
         Stages at most, whatever the budget.
     """
 
-    target: str = "phantom"
-    budget_km: float = 20.0
-    population: int = 16
-    elite_fraction: float = 0.25
-    smoothing: float = 0.7
-    initial_std: float = 0.3
-    min_std: float = 0.05
-    defensive: float = 0.2
-    max_stages: int = 50
+    target: str = param("phantom", "", "the event whose rate is estimated", choices=tuple(TARGETS))
+    budget_km: float = param(
+        20.0, "km", "simulated km after which no stage starts", low=0.0, high=1e7, low_open=True
+    )
+    population: int = param(
+        16, "1", "drawn conditions per stage", low=2, high=100_000, integer=True
+    )
+    elite_fraction: float = elite_fraction_param(0.25)
+    smoothing: float = smoothing_param()
+    initial_std: float = initial_std_param()
+    min_std: float = param(
+        0.05, "1", "floor of the standard deviations", low=0.0, high=1.0, low_open=True
+    )
+    defensive: float = param(
+        0.2, "1", "the priors' share of every later proposal", low=0.0, high=1.0, low_open=True
+    )
+    max_stages: int = param(50, "1", "stages at most", low=1, high=10_000, integer=True)
 
     def __post_init__(self):
-        if self.target not in TARGETS:
-            raise InputError(f"--target: unknown {self.target!r}; valid: {', '.join(TARGETS)}")
-        validate(
-            self,
-            {
-                "budget_km": Range(0.0, 1e7, open_low=True),
-                "population": Range(2, 100_000, integer=True),
-                "elite_fraction": Range(0.0, 1.0, open_low=True),
-                "smoothing": Range(0.0, 1.0, open_low=True),
-                "initial_std": Range(0.0, 10.0, open_low=True),
-                "min_std": Range(0.0, 1.0, open_low=True),
-                "defensive": Range(0.0, 1.0, open_low=True),
-                "max_stages": Range(1, 10_000, integer=True),
-            },
-        )
+        validate_fields(self, "EstimateConfig")
 
 
 def cross_entropy_update(

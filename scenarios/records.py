@@ -9,12 +9,13 @@ report reads them. The event definitions behind the counts are those of
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
+from adathresh.registry import checked_number
 from adathresh.types import InputError
 from scenarios.safety import CAUSES, EpisodeSafety
-from sim.checks import Range, count, number, validate
 
 
 def _pairs(name: str, value, kind) -> tuple[tuple[str, float], ...]:
@@ -28,7 +29,7 @@ def _pairs(name: str, value, kind) -> tuple[tuple[str, float], ...]:
     out = []
     for key, v in sorted(items):
         where = f"EpisodeRecord.{name}[{key!r}]"
-        out.append((str(key), count(where, v) if kind is int else number(where, v, 0.0)))
+        out.append((str(key), checked_number(where, v, 0.0, integer=kind is int)))
     return tuple(out)
 
 
@@ -117,19 +118,14 @@ class EpisodeRecord:
                 raise InputError(f"EpisodeRecord.{name}: must be a string, got {value!r}")
         if self.error is not None and not isinstance(self.error, str):
             raise InputError(f"EpisodeRecord.error: must be a string or null, got {self.error!r}")
-        validate(
-            self,
-            {
-                "seed": Range(0, 2**63, integer=True),
-                "wall_s": Range(0.0),
-                "weight_bound": Range(1.0, 1e12),
-            },
-        )
-        validate(self, {"weight": Range(0.0, self.weight_bound)})
-        optional = {name: Range(0, 2**63, integer=True) for name in COUNTS}
-        optional |= {name: Range(0.0) for name in AMOUNTS}
-        optional |= {name: Range(0.0, 1.0) for name in ("recall", "precision")}
-        validate(self, {k: r for k, r in optional.items() if getattr(self, k) is not None})
+        ranges = {"seed": (0, 2**63, True), "wall_s": (0.0, math.inf, False),
+                  "weight_bound": (1.0, 1e12, False)}  # fmt: skip
+        self._check(ranges)
+        self._check({"weight": (0.0, self.weight_bound, False)})
+        optional = {name: (0, 2**63, True) for name in COUNTS}
+        optional |= {name: (0.0, math.inf, False) for name in AMOUNTS}
+        optional |= {name: (0.0, 1.0, False) for name in ("recall", "precision")}
+        self._check({k: r for k, r in optional.items() if getattr(self, k) is not None})
         for name, kind in _MAPPINGS.items():
             object.__setattr__(self, name, _pairs(name, getattr(self, name), kind))
         if unknown := set(dict(self.phantom_brake_causes)) - set(CAUSES):
@@ -137,6 +133,13 @@ class EpisodeRecord:
                 f"EpisodeRecord.phantom_brake_causes: unknown {sorted(unknown)}; "
                 f"valid: {', '.join(CAUSES)}"
             )
+
+    def _check(self, ranges: Mapping[str, tuple]) -> None:
+        """Each named field checked against its (low, high, integer) and stored as checked."""
+        for name, (low, high, integer) in ranges.items():
+            value = checked_number(f"EpisodeRecord.{name}", getattr(self, name), low, high,
+                                   integer=integer)  # fmt: skip
+            object.__setattr__(self, name, value)
 
     @classmethod
     def from_safety(

@@ -40,13 +40,31 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import stats
 
+from adathresh.registry import param, validate_fields
 from adathresh.types import InputError
 from scenarios.catalog import CatalogEntry
 from scenarios.records import EpisodeRecord
 from scenarios.sweep import Dimension, condition_entry, condition_label
-from sim.checks import Range, validate
 
 OBJECTIVES = ("phantom", "missed", "both")
+
+
+def elite_fraction_param(default: float):
+    """The cross-entropy method's elite share (:func:`cem_update`), in (0, 1]."""
+    return param(default, "1", "share of a generation that updates the distribution",
+                 low=0.0, high=1.0, low_open=True)  # fmt: skip
+
+
+def smoothing_param(default: float = 0.7):
+    """The weight of the elite's moments against the old ones (:func:`cem_update`)."""
+    return param(default, "1", "weight of the elite's estimate", low=0.0, high=1.0,
+                 low_open=True)  # fmt: skip
+
+
+def initial_std_param(default: float = 0.3):
+    """The first generation's standard deviation on the unit cube."""
+    return param(default, "1", "first standard deviation on the unit cube", low=0.0,
+                 high=10.0, low_open=True)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -72,32 +90,19 @@ class SearchConfig:
         Episode seeds are drawn from [0, seed_range).
     """
 
-    objective: str = "both"
-    population: int = 8
-    generations: int = 4
-    elite_fraction: float = 0.25
-    smoothing: float = 0.7
-    initial_std: float = 0.3
-    min_std: float = 0.02
-    seed_range: int = 1000
+    objective: str = param("both", "", "what counts as bad", choices=OBJECTIVES)
+    population: int = param(8, "1", "candidates per generation", low=2, high=10_000, integer=True)
+    generations: int = param(4, "1", "generations", low=1, high=1000, integer=True)
+    elite_fraction: float = elite_fraction_param(0.25)
+    smoothing: float = smoothing_param()
+    initial_std: float = initial_std_param()
+    min_std: float = param(0.02, "1", "floor of the standard deviations", low=0.0, high=1.0)
+    seed_range: int = param(
+        1000, "1", "episode seeds are drawn below this", low=1, high=2**31, integer=True
+    )
 
     def __post_init__(self):
-        if self.objective not in OBJECTIVES:
-            raise InputError(
-                f"--objective: unknown {self.objective!r}; valid: {', '.join(OBJECTIVES)}"
-            )
-        validate(
-            self,
-            {
-                "population": Range(2, 10_000, integer=True),
-                "generations": Range(1, 1000, integer=True),
-                "elite_fraction": Range(0.0, 1.0, open_low=True),
-                "smoothing": Range(0.0, 1.0, open_low=True),
-                "initial_std": Range(0.0, 10.0, open_low=True),
-                "min_std": Range(0.0, 1.0),
-                "seed_range": Range(1, 2**31, integer=True),
-            },
-        )
+        validate_fields(self, "SearchConfig")
 
 
 def score(record: EpisodeRecord, objective: str) -> float:

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adathresh.registry import checked_number
 from scenarios.formatting import figure
-from sim.checks import count
 
 #: Draws of the seed-level bootstrap in :func:`paired_ratio`.
 BOOTSTRAP_DRAWS = 4000
@@ -60,7 +60,7 @@ def garwood(k: int, confidence: float = 0.95) -> tuple[float, float]:
     """
     from scipy import stats
 
-    k = count("count", k)
+    k = checked_number("count", k, 0, integer=True)
     alpha = 1.0 - confidence
     low = stats.chi2.ppf(alpha / 2, 2 * k) / 2 if k else 0.0
     return float(low), float(stats.chi2.ppf(1 - alpha / 2, 2 * k + 2) / 2)
@@ -70,7 +70,8 @@ def upper_bound(k: int, confidence: float = 0.95) -> float:
     """One-sided exact upper confidence bound on a Poisson mean: ``chi2(c; 2k + 2) / 2``."""
     from scipy import stats
 
-    return float(stats.chi2.ppf(confidence, 2 * count("count", k) + 2) / 2)
+    k = checked_number("count", k, 0, integer=True)
+    return float(stats.chi2.ppf(confidence, 2 * k + 2) / 2)
 
 
 def exposure_needed(rate: float, confidence: float = 0.95) -> float:
@@ -86,8 +87,8 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     """Exact (Clopper-Pearson) interval for a proportion ``k`` of ``n`` (n >= 1)."""
     from scipy import stats
 
-    n = count("n", n, 1)
-    k = count("k", k, 0, n)
+    n = checked_number("n", n, 1, integer=True)
+    k = checked_number("k", k, 0, n, integer=True)
     alpha = 1.0 - confidence
     low = stats.beta.ppf(alpha / 2, k, n - k + 1) if k else 0.0
     high = stats.beta.ppf(1 - alpha / 2, k + 1, n - k) if k < n else 1.0

@@ -135,9 +135,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from adathresh.registry import param, validate_fields
+from adathresh.registry import checked_number, param, validate_fields
 from adathresh.types import Boxes3D, InputError, frozen_array
-from sim.checks import Range, count, number, validate
 from sim.tracking import RAW_TRACKER, TrackerConfig
 
 FRAME_RATE_HZ = 10
@@ -148,9 +147,15 @@ FRAME_PERIOD_S = 1 / FRAME_RATE_HZ
 
 
 # ------------------------------------------------------------------ limits
+def _rate(default: float, unit: str, doc: str):
+    """A positive magnitude of :class:`EgoLimits` (at most 100)."""
+    return param(default, unit, doc, low=0.0, high=100.0, low_open=True)
+
+
 @dataclass(frozen=True)
 class EgoLimits:
-    """Longitudinal limits of one ego type (all magnitudes, positive).
+    """Longitudinal limits of one ego type (all magnitudes, positive; the defaults are
+    the car's, :data:`EGO_LIMITS`).
 
     Decelerations must not decrease from comfort to hard brake to maximum.
 
@@ -178,22 +183,18 @@ class EgoLimits:
     """
 
     name: str
-    max_accel_mps2: float
-    comfort_decel_mps2: float
-    hard_brake_decel_mps2: float
-    max_decel_mps2: float
-    jerk_mps3: float
-    brake_jerk_mps3: float
-    delay_s: float
+    max_accel_mps2: float = _rate(2.4, "m/s^2", "largest forward acceleration")
+    comfort_decel_mps2: float = _rate(4.05, "m/s^2", "largest comfortable deceleration")
+    hard_brake_decel_mps2: float = _rate(6.0, "m/s^2", "a hard brake from here")
+    max_decel_mps2: float = _rate(8.0, "m/s^2", "emergency deceleration")
+    jerk_mps3: float = _rate(4.13, "m/s^3", "jerk within the comfort band")
+    brake_jerk_mps3: float = _rate(20.0, "m/s^3", "build-up rate of a brake beyond comfort")
+    delay_s: float = param(0.2, "s", "reaction plus actuation dead time", low=0.0, high=2.0)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise InputError(f"EgoLimits.name: must be a non-empty string, got {self.name!r}")
-        positive = Range(0.0, 100.0, open_low=True)
-        validate(
-            self,
-            {name: positive for name in _RATES} | {"delay_s": Range(0.0, 2.0)},
-        )
+        validate_fields(self, "EgoLimits")
         for lower, upper in _ORDERED:
             if getattr(self, lower) > getattr(self, upper):
                 raise InputError(
@@ -202,14 +203,6 @@ class EgoLimits:
                 )
 
 
-_RATES = (
-    "max_accel_mps2",
-    "comfort_decel_mps2",
-    "hard_brake_decel_mps2",
-    "max_decel_mps2",
-    "jerk_mps3",
-    "brake_jerk_mps3",
-)
 _ORDERED = (  # (smaller, larger) pairs
     ("comfort_decel_mps2", "hard_brake_decel_mps2"),
     ("hard_brake_decel_mps2", "max_decel_mps2"),
@@ -725,7 +718,7 @@ def touches_ego(obstacles: Obstacles, config: PlannerConfig, ego_length_m: float
     -------
     ndarray of bool, shape (n,)
     """
-    length = number("ego_length_m", ego_length_m, 0.0, 50.0, open_low=True)
+    length = checked_number("ego_length_m", ego_length_m, 0.0, 50.0, low_open=True)
     half_x, half_y = length / 2, config.ego_width_m / 2
     dx = obstacles.x_m - (config.ego_front_m - half_x)  # from the ego's centre
     dy = obstacles.y_m
@@ -817,7 +810,7 @@ def plan(
     -------
     Plan, PlannerState
     """
-    v = number("ego_speed_mps", ego_speed_mps, 0.0, 100.0)
+    v = checked_number("ego_speed_mps", ego_speed_mps, 0.0, 100.0)
     state = state or PlannerState()
     limits = config.limits
     mask, gaps, entries = in_path(obstacles, config, v)
@@ -905,8 +898,8 @@ class ActuatorState:
 
 def delay_steps(delay_s: float, dt_s: float) -> int:
     """The dead time in whole frames of ``dt_s`` (rounded to the nearest)."""
-    dt = number("dt_s", dt_s, 0.0, 10.0, open_low=True)
-    return count("delay steps", round(delay_s / dt))
+    dt = checked_number("dt_s", dt_s, 0.0, 10.0, low_open=True)
+    return checked_number("delay steps", round(delay_s / dt), 0, integer=True)
 
 
 def actuate(
@@ -948,7 +941,7 @@ def actuate(
         raise InputError(
             f"ActuatorState.pending: holds {len(state.pending)} commands, the delay only {n}"
         )
-    command = number("command_mps2", command_mps2, -1e3, 1e3)
+    command = checked_number("command_mps2", command_mps2, -1e3, 1e3)
     clipped = min(max(command, -limits.max_decel_mps2), limits.max_accel_mps2)
     queue = (*state.pending, (clipped, bool(emergency)))
     if len(queue) > n:

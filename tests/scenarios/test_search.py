@@ -75,7 +75,7 @@ def test_the_search_finds_the_maximum_of_a_known_objective():
 
 
 def test_search_settings_and_dimensions_are_checked():
-    with pytest.raises(InputError, match="unknown 'worst'"):
+    with pytest.raises(InputError, match="SearchConfig.objective: 'worst' is not valid"):
         SearchConfig("worst")
     with pytest.raises(InputError, match="SearchConfig.population"):
         SearchConfig(population=1)
