@@ -37,6 +37,7 @@ import numpy as np
 
 from adathresh.filter import keep_mask
 from adathresh.params import resolve_params
+from adathresh.registry import param, validate_fields
 from adathresh.types import Boxes3D, InputError
 from sim.control import (
     FRAME_PERIOD_S,
@@ -109,6 +110,11 @@ RANDOM_TRAFFIC_WARMUP_S = 10.0
 WARMUP_SENSING_S = 2.0
 
 
+def seed_param():
+    """A spec's seed: a non-negative integer that keys every random stream."""
+    return param(0, "1", "seed of every random stream", low=0, high=2**63 - 1, integer=True)
+
+
 @dataclass(frozen=True)
 class EpisodeSpec:
     """One episode: what to simulate and which filter drives the ego.
@@ -156,9 +162,13 @@ class EpisodeSpec:
     rig: str = "car_1x32"
     weather: str = "clear"
     filter: str = "paper"
-    seed: int = 0
-    duration_s: float = 20.0
-    warmup_s: float | None = None
+    seed: int = seed_param()
+    duration_s: float = param(
+        20.0, "s", "simulated time counted", low=0.0, high=36_000.0, low_open=True
+    )
+    warmup_s: float | None = param(
+        None, "s", "time driven before the clock starts", low=0.0, high=600.0, optional=True
+    )
     detector: str = "mock"
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     stack: str = "production"
@@ -167,15 +177,7 @@ class EpisodeSpec:
     backend: str = "auto"
 
     def __post_init__(self):
-        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
-            raise InputError(f"seed: must be a non-negative integer, got {self.seed!r}")
-        if not (isinstance(self.duration_s, int | float) and 0 < self.duration_s <= 36_000):
-            raise InputError(f"duration_s: must lie in (0, 36000] s, got {self.duration_s!r}")
-        warmup = self.warmup_s
-        if warmup is not None and not (
-            isinstance(warmup, int | float) and not isinstance(warmup, bool) and 0 <= warmup <= 600
-        ):
-            raise InputError(f"warmup_s: must lie in [0, 600] s or be None, got {warmup!r}")
+        validate_fields(self)
         if self.rig not in RIG_EGO_TYPE:
             raise InputError(f"rig: unknown {self.rig!r}; valid: {', '.join(RIG_EGO_TYPE)}")
         for name in ("traffic", "tracker", "scene"):

@@ -21,9 +21,10 @@ import numpy as np
 
 from adathresh.atomic import write_tree_atomic
 from adathresh.kitti.io import KittiObjects, format_labels
+from adathresh.registry import param, validate_fields
 from adathresh.types import Boxes3D, InputError
 from scenarios.manifest import config_from_dict, config_to_dict, make_manifest, write_manifest
-from scenarios.pipeline import EpisodeSpec, Pipeline, SensedFrame
+from scenarios.pipeline import EpisodeSpec, Pipeline, SensedFrame, seed_param
 from sim.control import FRAME_RATE_HZ
 from sim.export import ExportConfig, detection_labels, frame_labels, write_frame
 from sim.lidar import Rig, rig_preset
@@ -63,18 +64,15 @@ class ScanSpec:
     scenario: str = "highway-traffic"
     scenario_params: tuple = ()
     rig: str = "car_1x32"
-    frames: int = 10
-    seed: int = 0
+    frames: int = param(10, "1", "LiDAR frames", low=1, high=10_000_000, integer=True)
+    seed: int = seed_param()
     weather: str = "clear"
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     backend: str = "auto"
 
     def __post_init__(self):
-        if int(self.frames) != self.frames or self.frames < 1:
-            raise InputError(f"frames: must be a positive integer, got {self.frames!r}")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise InputError(f"seed: must be a non-negative integer, got {self.seed!r}")
+        validate_fields(self)
         if not isinstance(self.traffic, TrafficConfig):
             raise InputError(f"traffic: expected a TrafficConfig, got {self.traffic!r}")
         if not isinstance(self.scene, SceneConfig):

@@ -122,9 +122,15 @@ params = { distance_m = 70.0 }
         (GOOD + "seeds = [0, -1]\n", "seeds: expected a non-empty list of integers >= 0"),
         (GOOD + "seeds = '0-9'\n", "seeds: expected a list of seeds"),
         (GOOD + "smoke = 'yes'\n", "smoke: must be true or false"),
-        (GOOD + "duration_s = 0\n", "('x'): scenario x-car: duration_s: must lie in (0, 36000]"),
-        (GOOD + "duration_s = 90000\n", "scenario x-car: duration_s: must lie in (0, 36000]"),
-        (GOOD + "smoke_duration_s = -1\n", "smoke_duration_s: duration_s: must lie in (0, 36000]"),
+        (GOOD + "duration_s = 0\n", "('x'): scenario x-car: duration_s: 0 is outside (0, 36000] s"),
+        (
+            GOOD + "duration_s = 90000\n",
+            "scenario x-car: duration_s: 90000 is outside (0, 36000] s",
+        ),
+        (
+            GOOD + "smoke_duration_s = -1\n",
+            "smoke_duration_s: duration_s: -1 is outside (0, 36000] s",
+        ),
         (GOOD + "by_rig.bus = { smoke = true }\n", "by_rig: bus not in rigs ['car']"),
         (GOOD + "by_rig.car = { rigs = ['bus'] }\n", "by_rig.car: unknown key(s) rigs"),
         (GOOD.replace('id = "x"', 'id = "Fog 50"'), "scenario id: 'Fog 50-car' must be"),
