@@ -28,16 +28,16 @@ from scenarios.pipeline import Pipeline, SensedFrame
 from scenarios.scan import ScanSpec, export_sweep
 from sim.export import ExportConfig
 from sim.lidar import Rig
-from sim.scan import PointCloud
+from sim.lidar_data import PointCloud
+from sim.render import sweep_hits
 from sim.scene import Scene, isolate
-from sim.sweep import sweep_hits
 from sim.traffic import BUSY_HIGHWAY
 
 
 def reference_visible_fraction(
     scene: Scene, rig: Rig, vehicle_to_world: np.ndarray, object_ids, backend: str = "auto"
 ) -> np.ndarray:
-    """:func:`sim.sweep.visible_fraction` as it was: shaded sweeps, every object cast alone."""
+    """:func:`sim.render.visible_fraction` as it was: shaded sweeps, every object cast alone."""
     poses = [vehicle_to_world @ p for p in rig.poses]
 
     def first_objects(s: Scene, sensor, pose) -> np.ndarray:

@@ -8,7 +8,7 @@ evaluated on its HDL-64E); every box the detector would draw (each
 candidate and its second proposal) that it classifies as a Car and the
 front camera sees, with its distance from the sensor and what KITTI's
 devkit makes of it at moderate difficulty: a true positive, a false
-positive or neither (:func:`collect_sample`). :func:`sim.calibrate.fit_scores`
+positive or neither (:func:`collect_sample`). :func:`sim.score_fit.fit_scores`
 then fits the score parameters. The result is written as a detector
 configuration plus a provenance file (command, seeds, target, fitted curve,
 per-bin true-positive statistics, Table 1 on the sample).
@@ -29,11 +29,11 @@ from adathresh.thresholds import QuadraticThreshold
 from adathresh.types import Boxes3D, InputError
 from scenarios.pipeline import EpisodeSpec, Pipeline
 from scenarios.scan import sweep_labels, to_export_frame
-from sim.calibrate import CalibrationResult, CalibrationSample, fit_scores
 from sim.control import FRAME_RATE_HZ
 from sim.detector import DensityDetector, DetectorConfig, moved_along_heading
 from sim.export import ExportConfig, detection_labels
 from sim.lidar import rig_preset
+from sim.score_fit import CalibrationResult, CalibrationSample, fit_scores
 from sim.streams import stream
 from sim.traffic import TrafficConfig
 

@@ -69,7 +69,7 @@ from scenarios.safety import EpisodeSafety, Trace, TraceFrame, episode_safety
 from scenarios.summary import aggregate, compare, summary_json
 from sim.control import FRAME_PERIOD_S, ego_limits
 from sim.lidar import rig_preset
-from sim.scan import Source
+from sim.lidar_data import Source
 from weather import parse_spec
 
 log = logging.getLogger(__name__)
@@ -198,7 +198,7 @@ class EpisodeDetails:
         ``distance_m`` (the filter's d), ``kept`` by the filter, ``real``
         (most of its vehicle points belong to a detectable vehicle),
         ``true_positive`` (kept, within the evaluated range, and the first
-        by score to find its vehicle), ``source`` (the :class:`sim.scan.Source`
+        by score to find its vehicle), ``source`` (the :class:`sim.lidar_data.Source`
         holding the largest share of its points).
     objects : dict of str -> ndarray, each shape (k,)
         Every detectable vehicle of every frame (the recall's denominator):

@@ -25,7 +25,7 @@ from adathresh.types import InputError
 from sim.detector import FEATURES, DensityDetector, DetectorConfig
 from sim.export import ExportConfig, detection_labels
 from sim.lidar import rig_preset
-from sim.scan import SOURCE_NAMES, SensorPoints
+from sim.lidar_data import SOURCE_NAMES, SensorPoints
 from sim.streams import stream
 
 

@@ -47,7 +47,7 @@ from scenarios.detect import detect_dataset, rig_sensor_poses
 from scenarios.formatting import significant
 from scenarios.scan import ScanSpec, scan_dataset
 from sim.detector import DensityDetector, default_config
-from sim.scan import SensorPoints
+from sim.lidar_data import SensorPoints
 from sim.traffic import BUSY_HIGHWAY
 
 HOLDOUT_SEEDS = tuple(range(100, 112))
@@ -281,7 +281,7 @@ def _cell(value, digits=3) -> str:
 
 def format_table1(record: dict) -> str:
     """Table 1 per rig: the devkit's moderate recall / precision, and the paper's."""
-    from sim.calibrate import PAPER_TABLE1
+    from sim.score_fit import PAPER_TABLE1
 
     rigs = list(record["table1"])
     lines = [

@@ -25,7 +25,7 @@ same code:
 * **Intensity.** Median, 95th percentile and share of zeros of all points,
   per range bin.
 * **Points per object.** Points inside each labelled box
-  (:func:`sim.replay.density_rows`), real and simulated.
+  (:func:`sim.kitti_scenes.density_rows`), real and simulated.
 
 Rings: a KITTI scan stores its points laser by laser, each laser sweeping
 once from the scan's start azimuth, so the ring of a point is the number of
@@ -50,8 +50,8 @@ import numpy as np
 from adathresh.kitti.io import frame_ids, read_calib, read_labels, read_velodyne
 from adathresh.types import InputError
 from scenarios.formatting import table
-from sim.replay import density_rows
-from sim.scan import SOURCE_NAMES
+from sim.kitti_scenes import density_rows
+from sim.lidar_data import SOURCE_NAMES
 
 N_BINS = 360
 """Azimuth bins per ring, over which a ray is open or blocked."""
@@ -579,7 +579,7 @@ def sky_clutter(seed: int = 0) -> dict:
     calibration of the simulated car rig), one sweep per spec.
     """
     from sim.lidar import hdl32e
-    from sim.scan import RangeImage
+    from sim.lidar_data import RangeImage
     from weather import WeatherContext, apply_weather
 
     sensor = hdl32e()

@@ -62,7 +62,8 @@ from sim.detector import (
 )
 from sim.export import KITTI_CLASS
 from sim.lidar import Rig, level_pose, rig_preset
-from sim.scan import SOURCE_NAMES, PointCloud, RangeImage, Source
+from sim.lidar_data import SOURCE_NAMES, PointCloud, RangeImage, Source
+from sim.render import merged_cloud, render_rig
 from sim.scene import (
     SHAPE_OF_CLASS,
     Scene,
@@ -73,7 +74,6 @@ from sim.scene import (
     paint_reflectivity,
 )
 from sim.streams import seed_sequence, stream
-from sim.sweep import merged_cloud, render_rig
 from sim.tracking import Tracker, TrackerConfig, TrackerState, Tracks
 from sim.traffic import HighwayTraffic, TrafficConfig, TrafficState, make_scenario
 from weather import (

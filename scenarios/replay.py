@@ -13,9 +13,9 @@ from adathresh.types import InputError
 from scenarios.formatting import table
 from scenarios.manifest import make_manifest, write_manifest
 from sim.export import write_frame
+from sim.kitti_scenes import density_rows, replay_scene
 from sim.lidar import sensor_preset
-from sim.replay import density_rows, replay_scene
-from sim.sweep import render_sweep
+from sim.render import render_sweep
 
 
 def replay_dataset(

@@ -28,10 +28,10 @@ from scenarios.pipeline import EpisodeSpec, Pipeline, SensedFrame, seed_param
 from sim.control import FRAME_RATE_HZ
 from sim.export import ExportConfig, detection_labels, frame_labels, write_frame
 from sim.lidar import Rig, rig_preset
+from sim.lidar_data import PointCloud
 from sim.raycast import BACKENDS
-from sim.scan import PointCloud
+from sim.render import visible_fraction
 from sim.scene import SceneConfig
-from sim.sweep import visible_fraction
 from sim.traffic import TrafficConfig, make_scenario
 from weather import parse_spec
 
@@ -122,7 +122,7 @@ def sweep_labels(
     """One sweep's points in the rig's export frame and their KITTI labels.
 
     The labels get their occlusion from one extra cast per object and sensor
-    (:func:`sim.sweep.visible_fraction`): export work, never done in the loop.
+    (:func:`sim.render.visible_fraction`): export work, never done in the loop.
     """
     c = sweep.cloud
     xyz = _to_export_xyz(c.xyz_m, rig).astype(np.float32)

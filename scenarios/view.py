@@ -21,7 +21,7 @@ from adathresh.kitti.io import objects_to_boxes, read_calib, read_labels
 from adathresh.matching import bev_corners
 from adathresh.plots import pyplot, save_figure
 from adathresh.types import Boxes3D, InputError
-from sim.scan import SOURCE_NAMES
+from sim.lidar_data import SOURCE_NAMES
 
 SOURCE_COLORS = {
     "NONE": "0.7",

@@ -28,7 +28,7 @@ import numpy as np
 from adathresh.atomic import write_json_atomic
 from adathresh.plots import pyplot, save_figure
 from scenarios.formatting import significant
-from sim.scan import RangeImage, Source
+from sim.lidar_data import RangeImage, Source
 from weather import WeatherContext, apply_weather, parse_spec, place_volumes
 from weather.fog import FogParams, crossover_range_m, median_fog_margin
 from weather.synthetic import highway_scene

@@ -4,7 +4,7 @@
 to a score threshold: near objects have many points and high scores, far
 objects few points and low, noisy scores, and dense car-sized clutter (a
 bush, a clump of fog or spray near the sensor) can score as high as a far
-car. It sees only :class:`sim.scan.SensorPoints` (xyz, intensity, ring,
+car. It sees only :class:`sim.lidar_data.SensorPoints` (xyz, intensity, ring,
 sensor id, sensor poses), never a point's ``source`` or ``object_id``, so its
 false positives come from the scene's geometry, not from a label.
 
@@ -83,7 +83,7 @@ judged as the anchor it is, not by what rises above it). Candidates with
 fewer than ``cluster.min_points`` points or a score below ``min_score`` are
 dropped, as a real detector's output threshold would.
 The default parameters come from ``adathresh calibrate`` on KITTI's car, one
-calibration for every rig (see :mod:`sim.calibrate` and :func:`default_config`).
+calibration for every rig (see :mod:`sim.score_fit` and :func:`default_config`).
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ from scipy.special import ndtri
 from adathresh.config import Config, nested, param
 from adathresh.types import Boxes3D, InputError, frozen_array
 from sim import compiled
-from sim.scan import SensorPoints
+from sim.lidar_data import SensorPoints
 
 #: Feature names, in the order of :attr:`Detections.features`' columns.
 FEATURES = (
@@ -1685,7 +1685,9 @@ class DensityDetector:
     def candidates(self, points: SensorPoints) -> Candidates:
         """Ground removal, clusters, noiseless boxes and features (no randomness)."""
         if not isinstance(points, SensorPoints):
-            raise InputError("detect: expected sim.scan.SensorPoints (points without ground truth)")
+            raise InputError(
+                "detect: expected sim.lidar_data.SensorPoints (points without ground truth)"
+            )
         cfg = self.config
         xyz = points.xyz_m.astype(np.float64)
         origins = points.sensor_to_frame[:, :3, 3]

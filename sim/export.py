@@ -40,7 +40,7 @@ from adathresh.kitti.io import (
     write_velodyne,
 )
 from adathresh.types import Boxes3D, InputError
-from sim.scan import PointCloud, sources_json
+from sim.lidar_data import PointCloud, sources_json
 
 KITTI_CLASS = {
     "car": "Car",

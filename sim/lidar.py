@@ -20,7 +20,7 @@ Presets carry the manufacturers' vertical angle tables:
 Beam divergence defaults to 3 mrad (LISA's and the snow simulation's value;
 the datasheets' figures were not confirmed).
 
-Detection and intensity (:class:`sim.scan.SensorCalibration`): the HDL-64E
+Detection and intensity (:class:`sim.lidar_data.SensorCalibration`): the HDL-64E
 is calibrated on KITTI (:data:`KITTI_HDL64E`); the HDL-32E and VLP-32C share
 its detection curve, scaled to their rated ranges, and report calibrated
 reflectivity (Velodyne's later sensors range-compensate their intensity).
@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from adathresh.types import InputError, frozen_array
-from sim.scan import SensorCalibration
+from sim.lidar_data import SensorCalibration
 
 _HDL32E_ELEVATION_DEG = np.array(
     [
@@ -169,7 +169,7 @@ class SensorModel:
         Revolutions per second (one sweep per revolution).
     calibration : SensorCalibration
         Range limits, range noise, beam divergence, detection and intensity
-        (:class:`sim.scan.SensorCalibration`): the one definition that the
+        (:class:`sim.lidar_data.SensorCalibration`): the one definition that the
         shading and the weather both read (range images carry it).
     """
 
@@ -196,7 +196,7 @@ class SensorModel:
         if not np.isfinite(self.rotation_hz) or self.rotation_hz <= 0:
             raise InputError("rotation_hz: must be a finite number > 0")
         if not isinstance(self.calibration, SensorCalibration):
-            raise InputError("calibration: expected a sim.scan.SensorCalibration")
+            raise InputError("calibration: expected a sim.lidar_data.SensorCalibration")
 
     @property
     def min_range_m(self) -> float:

@@ -10,7 +10,7 @@ paint reflectivity, and the ego's own body, which occludes but returns nothing
 (self-returns are cropped, as every real pipeline does).
 
 Every primitive carries a tag; :class:`Scene` maps a tag to the object id,
-the :class:`~sim.scan.Source` class and the reflectivity at the hit point.
+the :class:`~sim.lidar_data.Source` class and the reflectivity at the hit point.
 
 Reflectivities at 905 nm (diffuse, 0..1): asphalt 0.2, retroreflective lane
 paint 0.7, grass shoulder 0.35, galvanised guardrail 0.5, poles 0.45,
@@ -39,8 +39,8 @@ from typing import NamedTuple
 import numpy as np
 
 from adathresh.types import InputError
+from sim.lidar_data import Source
 from sim.raycast.primitives import Primitives
-from sim.scan import Source
 from sim.traffic import RoadGeometry
 
 GROUND_TAG = 0

@@ -7,7 +7,7 @@ the ground's reflectivity depends on where the ray lands
 rough texture returns ``cos(incidence) ** ground_incidence_exponent``; a
 box's normal is that of the face hit, a cylinder's radial or that of a cap.
 Whether a hit is detected, and its intensity, are the sensor's
-(:class:`sim.scan.SensorCalibration`, applied in :mod:`sim.sweep`).
+(:class:`sim.lidar_data.SensorCalibration`, applied in :mod:`sim.render`).
 
 :func:`shade` is compiled (:mod:`sim.compiled`); :func:`shade_numpy` is its
 pure-numpy twin, which the tests compare it with and which runs without numba.
@@ -21,9 +21,9 @@ from typing import NamedTuple
 import numpy as np
 
 from sim import compiled
+from sim.lidar_data import Source
 from sim.raycast import surface_normals
 from sim.raycast.primitives import NO_HIT, Primitives
-from sim.scan import Source
 from sim.scene import GROUND_TAG, MARKING_WIDTH_M, STRIPE_LENGTH_M, STRIPE_PERIOD_M, Scene
 
 _GROUND, _BOX, _CYLINDER = 0, 1, 2
@@ -31,7 +31,7 @@ _LINE_KIND = {"none": 0, "striped": 1, "continuous": 2}
 
 
 class Hits(NamedTuple):
-    """What one sweep's rays meet: the deterministic part of :func:`sim.sweep.render_sweep`.
+    """What one sweep's rays meet: the deterministic part of :func:`sim.render.render_sweep`.
 
     Attributes
     ----------

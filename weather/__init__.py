@@ -1,6 +1,6 @@
 """Weather and sensor-fault effects on LiDAR range images, acting per ray.
 
-Pure functions on :class:`sim.scan.RangeImage` (the only project import):
+Pure functions on :class:`sim.lidar_data.RangeImage` (the only project import):
 fog, rain (with road spray), snow, roadside vegetation and sensor faults,
 each with physical parameters, composed from a text spec::
 
@@ -13,7 +13,7 @@ each with physical parameters, composed from a text spec::
 See docs/weather.md for the models, their sources and calibrations.
 """
 
-from sim.scan import SensorCalibration
+from sim.lidar_data import SensorCalibration
 from weather.context import Vehicles, WeatherContext
 from weather.porous import Volumes
 from weather.spec import (

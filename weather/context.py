@@ -3,7 +3,7 @@
 weather/ sees only range images (DESIGN.md section 2), so everything else a
 model needs arrives in the range image or here as plain numbers and arrays.
 
-The range image carries the sensor's :class:`sim.scan.SensorCalibration`
+The range image carries the sensor's :class:`sim.lidar_data.SensorCalibration`
 (detection threshold, fluctuation, intensity response, range limits, beam
 divergence), each return's realised detection margin and each ray's hard
 range (where its open part ends). Every model uses them alike: a weather
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.scan import InputError, frozen_array
+from sim.lidar_data import InputError, frozen_array
 from weather.porous import Volumes
 
 #: Per-ray probabilities below this are neglected (fewer than 0.1 rays per

@@ -8,7 +8,7 @@ phenomena on automotive laser radar systems", Adv. Radio Sci. 9, 2011.
 
 Per ray whose first hard surface lies at R0 (the end of its open part, the
 range image's ``hard_range_m`` within the rated range; see
-:class:`sim.scan.SensorCalibration` for the power convention and the
+:class:`sim.lidar_data.SensorCalibration` for the power convention and the
 detection threshold ``P_min``):
 
 * extinction from meteorological visibility V (Koschmieder, 5 % contrast):
@@ -51,7 +51,7 @@ loads the unshifted table, 3 m further out) plus Hahner's range noise
 closer than the sensor's minimum range is not reported). With the defaults
 this is 1.5-1.7 m plus on average 0.91 m; 99 % of fog returns lie within
 1.5-4.5 m of the sensor. Its intensity is the sensor's response to its power
-(:meth:`sim.scan.SensorCalibration.intensity`), on the scale of hard returns
+(:meth:`sim.lidar_data.SensorCalibration.intensity`), on the scale of hard returns
 (as Hahner et al. derive it with the hard targets' calibration).
 """
 
@@ -65,7 +65,7 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 from sim import compiled
-from sim.scan import InputError, RangeImage, SensorCalibration, Source
+from sim.lidar_data import InputError, RangeImage, SensorCalibration, Source
 from weather import draws
 from weather.context import NEGLIGIBLE_PROBABILITY, WeatherContext
 from weather.params import ModelParams, param

@@ -53,7 +53,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim import compiled
-from sim.scan import RangeImage, SensorCalibration, Source
+from sim.lidar_data import RangeImage, SensorCalibration, Source
 from weather import draws
 from weather.returns import Returns
 
@@ -522,7 +522,7 @@ def transform(
 
     Particles lie on the open part of each ray, from ``blind_range_m`` to
     where it meets its first hard surface or the rated range (the range
-    image's :attr:`~sim.scan.RangeImage.open_end_m`), and in front of the
+    image's :attr:`~sim.lidar_data.RangeImage.open_end_m`), and in front of the
     ray's current return.
 
     Parameters

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim import compiled
-from sim.scan import InputError, RangeImage, frozen_array
+from sim.lidar_data import InputError, RangeImage, frozen_array
 from weather import draws
 
 

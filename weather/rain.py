@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.scan import InputError, RangeImage, Source
+from sim.lidar_data import InputError, RangeImage, Source
 from weather import draws, particles
 from weather.context import Vehicles, WeatherContext
 from weather.fog import HAHNER_LIDAR_RATIO_SR, LN20

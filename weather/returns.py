@@ -2,11 +2,11 @@
 
 The models transform :class:`Returns` (the five per-ray return arrays of a
 range image) so that a chain of effects builds and validates one
-:class:`~sim.scan.RangeImage` at the end instead of one per effect.
+:class:`~sim.lidar_data.RangeImage` at the end instead of one per effect.
 
 Bookkeeping: every ray of a sweep is in exactly one cell of a 9 x 9 matrix
 ``transitions[source_before, source_after]`` (source codes of
-:class:`~sim.scan.Source`). From it, per effect:
+:class:`~sim.lidar_data.Source`). From it, per effect:
 
 * kept: a return whose source did not change (its range or intensity may have),
 * moved: a return converted into another source (clutter in front of it),
@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sim import compiled
-from sim.scan import SOURCE_NAMES, RangeImage, Source
+from sim.lidar_data import SOURCE_NAMES, RangeImage, Source
 
 _N_SOURCES = len(SOURCE_NAMES)
 _NONE = int(Source.NONE)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.scan import RangeImage, Source
+from sim.lidar_data import RangeImage, Source
 from weather import particles
 from weather.context import WeatherContext
 from weather.params import ModelParams, param

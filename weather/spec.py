@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sim.scan import SOURCE_NAMES, InputError, RangeImage, SensorCalibration
+from sim.lidar_data import SOURCE_NAMES, InputError, RangeImage, SensorCalibration
 from weather import fog, noise, rain, snow, vegetation
 from weather.context import WeatherContext
 from weather.params import ModelParams, describe_value, parameter_table, parse_settings
@@ -294,7 +294,7 @@ def apply_weather(
     WeatherResult
     """
     if not isinstance(image, RangeImage):
-        raise InputError("apply_weather: image must be a sim.scan.RangeImage")
+        raise InputError("apply_weather: image must be a sim.lidar_data.RangeImage")
     if isinstance(spec, str):
         spec = parse_spec(spec)
     if not isinstance(spec, WeatherSpec):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.scan import RangeImage, SensorCalibration, Source
+from sim.lidar_data import RangeImage, SensorCalibration, Source
 from weather.context import Vehicles
 from weather.vegetation import Roadside
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.scan import InputError, RangeImage, Source
+from sim.lidar_data import InputError, RangeImage, Source
 from weather import draws
 from weather.params import ModelParams, param
 from weather.porous import Volumes, first_hits

@@ -11,8 +11,8 @@ HELP = "simulate clear highway frames and fit the detector's scores to a target 
 
 
 def add_arguments(p) -> None:
-    from sim.calibrate import OBJECTIVES
     from sim.lidar import RIGS
+    from sim.score_fit import OBJECTIVES
 
     p.add_argument(
         "--rig",
@@ -63,8 +63,8 @@ def run(args) -> int:
     from adathresh.thresholds import QuadraticThreshold
     from adathresh.types import InputError
     from scenarios.calibrate import calibrate, write_calibration
-    from sim.calibrate import CENTRES_M
     from sim.detector import DetectorConfig, default_config
+    from sim.score_fit import CENTRES_M
 
     target = resolve_params(args.target)
     if not isinstance(target, QuadraticThreshold):

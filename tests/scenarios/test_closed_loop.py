@@ -374,7 +374,7 @@ def test_detection_objects_is_the_majority_vehicle_of_each_detection():
     from types import SimpleNamespace
 
     from scenarios.pipeline import detection_objects
-    from sim.scan import Source
+    from sim.lidar_data import Source
 
     class Detections(SimpleNamespace):
         def __len__(self):

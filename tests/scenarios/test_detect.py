@@ -116,8 +116,8 @@ def test_calibrate_moves_table1_toward_the_paper_and_writes_a_loadable_config(tm
 
     from adathresh.thresholds import PAPER
     from scenarios.calibrate import collect_sample
-    from sim.calibrate import PAPER_TABLE1, rates, sample_scores
     from sim.detector import default_config
+    from sim.score_fit import PAPER_TABLE1, rates, sample_scores
 
     start = default_config("car_1x64")
     start = start.replace(score=replace(start.score, bias=start.score.bias - 1.5, noise_sigma=0.1))
@@ -169,8 +169,8 @@ def test_the_curve_objective_reproduces_the_paper_curve_on_a_small_sample():
     from adathresh.thresholds import PAPER
     from adathresh.types import InputError
     from scenarios.calibrate import collect_sample
-    from sim.calibrate import fit_scores
     from sim.detector import default_config
+    from sim.score_fit import fit_scores
 
     config = default_config("car_1x64")
     sample = collect_sample("car_1x64", [2, 3], 30, config)

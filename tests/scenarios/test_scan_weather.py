@@ -5,7 +5,7 @@ import pytest
 
 from scenarios.pipeline import Pipeline
 from scenarios.scan import ScanSpec
-from sim.scan import Source
+from sim.lidar_data import Source
 
 
 def _frames(weather, frames=2, seed=4, rig="car_1x32"):

@@ -3,9 +3,9 @@
 import numpy as np
 
 from sim.lidar import car_1x32, level_pose
-from sim.scan import PointCloud
+from sim.lidar_data import PointCloud
+from sim.render import merged_cloud, render_rig
 from sim.scene import SceneConfig, VehicleBox, assemble, build_static
-from sim.sweep import merged_cloud, render_rig
 from sim.traffic import RoadGeometry
 from weather import WeatherContext, apply_weather
 

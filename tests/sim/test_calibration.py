@@ -7,7 +7,7 @@ import pytest
 from scipy import optimize, stats
 
 from sim.lidar import KITTI_HDL64E, hdl32e, hdl64e, vlp32c
-from sim.scan import SOURCE_NAMES, InputError, RangeImage, SensorCalibration, Source
+from sim.lidar_data import SOURCE_NAMES, InputError, RangeImage, SensorCalibration, Source
 
 
 def test_threshold_and_margins():

@@ -22,7 +22,7 @@ from sim.detector import (
     score_features,
 )
 from sim.lidar import bus_6x32
-from sim.scan import PointCloud, SensorPoints, Source
+from sim.lidar_data import PointCloud, SensorPoints, Source
 from sim.scene import BODY_SHAPES, SHAPE_OF_CLASS, SceneConfig, VehicleBox
 from sim.traffic import VEHICLE_CLASSES
 from tests.sim.frames import BARE, EGO_X, render

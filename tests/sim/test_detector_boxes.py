@@ -16,7 +16,7 @@ from sim.detector import (
     vehicle_like,
 )
 from sim.lidar import bus_6x32
-from sim.scan import Source
+from sim.lidar_data import Source
 from sim.scene import SceneConfig, VehicleBox
 from tests.sim.frames import EGO_X, render
 

@@ -94,7 +94,7 @@ def test_bad_input():
 def test_kitti_car_sees_the_road_1_73_m_below_its_hdl64e():
     # KITTI's recording car (Geiger et al. 2013): the calibration setting of the detector
     from sim.lidar import car_1x64
-    from sim.scan import Source
+    from sim.lidar_data import Source
     from tests.sim.frames import render
 
     rig = car_1x64()

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from adathresh.types import InputError
-from sim.scan import Source
+from sim.lidar_data import Source
 from sim.scene import (
     GROUND_TAG,
     SceneConfig,

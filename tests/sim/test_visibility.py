@@ -6,8 +6,8 @@ import pytest
 from sim.lidar import level_pose, rig_preset
 from sim.raycast import cast_sweep
 from sim.raycast.primitives import Primitives
+from sim.render import visible_fraction
 from sim.scene import SceneConfig, VehicleBox, assemble, build_static
-from sim.sweep import visible_fraction
 from sim.traffic import RoadGeometry
 
 EGO_X = 450.0

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.scan import RangeImage
+from sim.lidar_data import RangeImage
 from weather import WeatherContext, parse_spec, place_volumes
 from weather.synthetic import hdl32e_geometry, highway_scene
 

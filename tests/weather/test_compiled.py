@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sim import compiled
-from sim.scan import RangeImage, Source
+from sim.lidar_data import RangeImage, Source
 from weather import WeatherContext, apply_weather, parse_spec, place_volumes, porous
 from weather.returns import EffectReport
 from weather.synthetic import hdl32e_geometry, scene_image, wall_image

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sim.scan import InputError
+from sim.lidar_data import InputError
 from weather import draws
 from weather.context import WeatherContext
 

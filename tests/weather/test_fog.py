@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from sim.scan import InputError, SensorCalibration, Source
+from sim.lidar_data import InputError, SensorCalibration, Source
 from tests.weather.conftest import assert_same_returns
 from weather.context import WeatherContext
 from weather.fog import (

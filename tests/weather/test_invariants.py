@@ -25,9 +25,9 @@ import pytest
 
 from scenarios.fidelity import blocked_by_body
 from sim.lidar import RIGS, level_pose, rig_preset
-from sim.scan import Source
+from sim.lidar_data import Source
+from sim.render import render_rig
 from sim.scene import SHAPE_OF_CLASS, SceneConfig, VehicleBox, assemble, build_static
-from sim.sweep import render_rig
 from sim.traffic import RoadGeometry, ego_vehicle
 from weather import (
     MODELS,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.scan import InputError, Source
+from sim.lidar_data import InputError, Source
 from tests.weather.conftest import assert_same_returns
 from weather.context import WeatherContext
 from weather.noise import NoiseParams, noise

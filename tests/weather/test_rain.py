@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.scan import InputError, SensorCalibration, Source
+from sim.lidar_data import InputError, SensorCalibration, Source
 from tests.weather.conftest import assert_same_returns
 from weather import particles
 from weather.context import WeatherContext

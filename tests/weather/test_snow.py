@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.scan import InputError, Source
+from sim.lidar_data import InputError, Source
 from tests.weather.conftest import assert_same_returns
 from weather.context import WeatherContext
 from weather.snow import SnowParams, occupancy_ratio, sekhon_srivastava_slope_per_mm, snow

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.scan import SOURCE_NAMES, InputError, Source
+from sim.lidar_data import SOURCE_NAMES, InputError, Source
 from tests.weather.conftest import assert_same_returns
 from weather import MODELS, PRESETS, WeatherContext, apply_weather, describe_models, parse_spec
 from weather.fog import FogParams

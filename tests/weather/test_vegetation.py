@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.scan import InputError, RangeImage, SensorCalibration, Source
+from sim.lidar_data import InputError, RangeImage, SensorCalibration, Source
 from tests.weather.conftest import assert_same_returns
 from weather.context import WeatherContext
 from weather.porous import Volumes, first_hits

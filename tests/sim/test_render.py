@@ -8,9 +8,9 @@ from scipy.special import ndtr
 
 from adathresh.types import InputError
 from sim.lidar import bus_6x32, car_1x32, hdl32e, hdl64e, level_pose
-from sim.scan import PointCloud, Source
+from sim.lidar_data import PointCloud, Source
+from sim.render import merged_cloud, render_rig, render_sweep, sweep_hits
 from sim.scene import SceneConfig, VehicleBox, assemble, build_static
-from sim.sweep import merged_cloud, render_rig, render_sweep, sweep_hits
 from sim.traffic import RoadGeometry
 
 BARE = SceneConfig(guardrail=False, pole_spacing_m=1e6)
@@ -180,7 +180,7 @@ def test_rig_merges_every_sensor_and_is_deterministic():
 
 def test_compiled_range_image_arrays_match_their_numpy_twin():
     pytest.importorskip("numba")
-    from sim.sweep import _image_arrays, _image_arrays_numpy
+    from sim.render import _image_arrays, _image_arrays_numpy
 
     rng = np.random.default_rng(4)
     shape, m, n_tags = (4, 50), 120, 7
@@ -221,7 +221,7 @@ def test_compiled_merged_cloud_equals_the_merged_clouds_of_each_sweep():
 
 def test_compiled_detection_of_hits_matches_its_numpy_twin():
     pytest.importorskip("numba")
-    from sim.sweep import _detected, _detected_numpy
+    from sim.render import _detected, _detected_numpy
 
     sensor = hdl32e()
     cars = [VehicleBox(i + 1, 510.0 + 12 * i, -3.5 * (i % 3), 0.2 * i, 4.5, 1.8, 1.5, 0.1 + 0.1 * i)

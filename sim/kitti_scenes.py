@@ -17,8 +17,8 @@ import numpy as np
 from adathresh.kitti.io import Calibration, KittiObjects, objects_to_boxes
 from adathresh.types import Boxes3D
 from sim.lidar import level_pose
+from sim.lidar_data import Source
 from sim.raycast.primitives import Primitives
-from sim.scan import Source
 from sim.scene import (
     BODY_SHAPES,
     GROUND_TAG,

@@ -419,7 +419,7 @@ class RangeImage:
         object.__setattr__(self, "source", _source_array(self.source, "source", shape))
         self._set_geometry(shape)
         if not isinstance(self.calibration, SensorCalibration):
-            raise InputError("calibration: expected a sim.scan.SensorCalibration")
+            raise InputError("calibration: expected a sim.lidar_data.SensorCalibration")
         has_return = self.source != int(Source.NONE)
         if not np.array_equal(has_return, np.isfinite(rng)):
             raise InputError(_PIXEL_ERRORS[6])

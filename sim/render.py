@@ -6,7 +6,7 @@ hard range, where its open part ends for the weather (a ray that the body
 blocks has none). A hit other than the
 body, within the range limits, returns the mean power ``signal / R**2``
 (:mod:`sim.shade`; ``signal`` is reflectivity times the backscatter law).
-The sensor's calibration (:class:`sim.scan.SensorCalibration`, one per
+The sensor's calibration (:class:`sim.lidar_data.SensorCalibration`, one per
 sensor) decides the rest, with draws from the sensor's own stream: each
 pulse's power fluctuates log-normally about the mean, and the ray returns
 when the realised power reaches the detection threshold, so dark, far and
@@ -28,9 +28,9 @@ import numpy as np
 from adathresh.types import InputError
 from sim import compiled
 from sim.lidar import Rig, SensorModel
+from sim.lidar_data import PointCloud, RangeImage, Source
 from sim.raycast import cast_sweep
 from sim.raycast.primitives import NO_HIT
-from sim.scan import PointCloud, RangeImage, Source
 from sim.scene import Scene, isolate
 from sim.shade import Hits, shade, shade_numpy
 
