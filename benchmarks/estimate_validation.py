@@ -26,8 +26,8 @@ from pathlib import Path
 
 def _estimate(out: Path, args, budget_km: float, defensive: float, population: int) -> dict:
     from scenarios.cli import main
-    from scenarios.closed_loop import read_records
     from scenarios.estimate import estimate_records
+    from scenarios.records import read_records
 
     argv = ["estimate", "--scenario", args.scenario, "--filter", args.filter,
             "--target", args.target, "--budget-km", str(budget_km),

@@ -12,74 +12,49 @@ run keeps every finished episode, and :func:`run_to_directory` can resume
 it: an episode is a pure function of its spec and the code, so the records
 already written are kept and only the missing episodes run.
 
-Workers compile numba's kernels on first use and cache them on disk
-(``cache=True``). When many start at once with a cold cache, each would
-compile the same kernels at the same time (about 20 s each for a fog and
-vegetation frame). Instead (:class:`EpisodeRunner`), the first worker on a
-machine to meet a kind of episode runs a one-frame warm-up of it under a
-lock shared by every process there, then leaves a marker
-(:func:`warm_marker`, keyed by the kind, numba's version and cache
-directory, and the kernels' source files); workers that find the marker
-skip both, and load the cache the first one wrote.
-
-Detection scores against the ground truth, per episode, over the frames'
-kept detections within :data:`scenarios.pipeline.EVALUATED_RANGE_M` of the
-sensor: a kept detection is a true positive when most of its vehicle
-points belong to one labelled vehicle with at least
-:data:`scenarios.pipeline.DETECTABLE_POINTS` returns that no other kept
-detection claimed first (by score); every other kept detection is a false
-positive. ``recall`` = found / detectable vehicles, ``precision`` = true /
-kept, ``fp_per_frame`` = false positives per frame.
+The scores against the ground truth are :mod:`scenarios.scoring`'s, the
+numba warm-up's lock and markers :mod:`scenarios.warmup`'s.
 """
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
-import importlib.util
 import json
 import logging
 import os
 import re
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
-
-import numpy as np
 
 from adathresh.types import InputError
 from scenarios.backends import Backend, run_unordered
 from scenarios.pipeline import (
-    DETECTABLE_POINTS,
-    EVALUATED_RANGE_M,
     ORACLE,
     RIG_EGO_TYPE,
     EpisodeSpec,
     Frame,
     Pipeline,
-    detection_objects,
-    detection_sources,
 )
-from scenarios.records import EpisodeRecord
-from scenarios.safety import EpisodeSafety, Trace, TraceFrame, episode_safety
+from scenarios.records import EpisodeRecord, read_records, run_key
+from scenarios.safety import Trace, episode_safety
+from scenarios.scoring import (
+    DETECTION_COLUMNS,
+    OBJECT_COLUMNS,
+    EpisodeDetails,
+    EpisodeScores,
+    episode_events,
+    joined_columns,
+    trace_frame,
+)
 from scenarios.summary import aggregate, compare, summary_json
+from scenarios.warmup import warm_up
 from sim.control import FRAME_PERIOD_S, ego_limits
 from sim.lidar import rig_preset
-from sim.lidar_data import Source
-from weather import parse_spec
 
 log = logging.getLogger(__name__)
-
-#: The machine-wide lock and markers of the numba warm-up (:class:`EpisodeRunner`).
-COMPILE_DIR = Path(tempfile.gettempdir()) / f"adathresh-numba-{os.getuid()}"
-COMPILE_LOCK = COMPILE_DIR / "lock"
-
-#: Packages whose modules hold numba kernels (their sources key the warm-up markers).
-_KERNEL_PACKAGES = ("sim", "weather")
 
 
 def record_version() -> str:
@@ -90,215 +65,6 @@ def record_version() -> str:
     if not v["git"]:
         return v["package"]
     return f"{v['package']}+{v['git'][:12]}{'-dirty' if v['dirty'] else ''}"
-
-
-class FrameMatch(NamedTuple):
-    """A frame's kept detections against its detectable vehicles (the module's rule)."""
-
-    detectable: dict  # vehicle id -> distance, m
-    claimed: dict  # vehicle id -> index of the kept detection that found it
-    owner: np.ndarray  # per detection, the vehicle most of its vehicle points belong to, or -1
-    distance_m: np.ndarray  # per detection, the filter's d
-    kept: int  # kept detections within the evaluated range
-
-
-def match_frame(pipeline: Pipeline, frame: Frame) -> FrameMatch:
-    """Which detectable vehicles of ``frame`` its kept detections found (module docstring)."""
-    ids, counts = np.unique(
-        frame.cloud.object_id[frame.cloud.source == int(Source.VEHICLE)], return_counts=True
-    )
-    returns = dict(zip(ids.tolist(), counts.tolist(), strict=True))
-    detectable = {
-        int(oid): float(d)
-        for oid, d in zip(frame.object_ids, pipeline.distances(frame.objects), strict=True)
-        if d <= EVALUATED_RANGE_M and returns.get(int(oid), 0) >= DETECTABLE_POINTS
-    }
-    boxes = frame.detections.boxes
-    distance = pipeline.distances(boxes)
-    kept = np.flatnonzero(frame.kept & (distance <= EVALUATED_RANGE_M))
-    kept = kept[np.argsort(-boxes.scores[kept], kind="stable")]
-    owner = detection_objects(frame.detections, frame.cloud)
-    claimed: dict[int, int] = {}
-    for i in kept:
-        if owner[i] in detectable and owner[i] not in claimed:
-            claimed[int(owner[i])] = int(i)
-    return FrameMatch(detectable, claimed, owner, distance, len(kept))
-
-
-class _Scores:
-    """Running counts for recall, precision and false positives per frame; with ``rows``,
-    also every frame's detections and detectable vehicles (:class:`EpisodeDetails`)."""
-
-    def __init__(self, pipeline: Pipeline, rows: bool = False):
-        self.pipeline = pipeline
-        self.detectable = self.found = self.kept = self.frames = 0
-        self.rows: list | None = [] if rows else None
-
-    def add(self, frame: Frame) -> None:
-        self.frames += 1
-        if frame.detections is None:
-            return
-        match = match_frame(self.pipeline, frame)
-        detectable, claimed = match.detectable, match.claimed
-        self.detectable += len(detectable)
-        self.found += len(claimed)
-        self.kept += match.kept
-        if self.rows is None:
-            return
-        sources = detection_sources(frame.detections, frame.cloud)
-        n = len(frame.detections)
-        self.rows.append(
-            (
-                {
-                    "frame": np.full(n, frame.index, np.int32),
-                    "score": frame.detections.boxes.scores,
-                    "distance_m": match.distance_m,
-                    "kept": frame.kept,
-                    "real": np.isin(match.owner, list(detectable)),
-                    "true_positive": np.isin(np.arange(n), list(claimed.values())),
-                    "source": np.array([Source[s[0]] if s else 0 for s in sources], np.uint8),
-                },
-                {
-                    "frame": np.full(len(detectable), frame.index, np.int32),
-                    "distance_m": np.array(list(detectable.values()), float),
-                    "found": np.array([oid in claimed for oid in detectable], bool),
-                },
-            )
-        )
-
-    def result(self) -> dict:
-        return {
-            "recall": self.found / self.detectable if self.detectable else None,
-            "precision": self.found / self.kept if self.kept else None,
-            "fp_per_frame": (self.kept - self.found) / self.frames if self.frames else None,
-            "detectable": self.detectable,
-            "found": self.found,
-            "kept": self.kept,
-            "false_positives": self.kept - self.found,
-        }
-
-
-#: The columns of :class:`EpisodeDetails` and their dtypes.
-_DETECTION_COLUMNS = {"frame": np.int32, "score": np.float64, "distance_m": np.float64,
-                      "kept": np.bool_, "real": np.bool_, "true_positive": np.bool_,
-                      "source": np.uint8}  # fmt: skip
-_OBJECT_COLUMNS = {"frame": np.int32, "distance_m": np.float64, "found": np.bool_}
-
-
-@dataclass(frozen=True)
-class EpisodeDetails:
-    """What the report needs of one episode beyond its record (written only when asked).
-
-    Attributes
-    ----------
-    key : tuple
-        The run's :func:`run_key` (scenario, weather, rig, filter, seed).
-    detections : dict of str -> ndarray, each shape (m,)
-        Every detection of every frame: ``frame`` index, ``score``,
-        ``distance_m`` (the filter's d), ``kept`` by the filter, ``real``
-        (most of its vehicle points belong to a detectable vehicle),
-        ``true_positive`` (kept, within the evaluated range, and the first
-        by score to find its vehicle), ``source`` (the :class:`sim.lidar_data.Source`
-        holding the largest share of its points).
-    objects : dict of str -> ndarray, each shape (k,)
-        Every detectable vehicle of every frame (the recall's denominator):
-        ``frame``, ``distance_m``, ``found`` by a kept detection.
-    events : tuple of dict
-        Phantom brakes, missed brakes and collisions: ``kind``, ``time_s``,
-        ``frame`` (phantom: the first frame whose command braked for it;
-        missed: the oracle brake's first frame; collision: the first
-        touching frame), and for phantom brakes ``sources`` and
-        ``peak_decel_mps2``.
-    """
-
-    key: tuple
-    detections: dict
-    objects: dict
-    events: tuple = ()
-
-    def save(self, path: str | os.PathLike) -> Path:
-        """An ``.npz`` (the events and key as JSON inside), written atomically."""
-        from adathresh.atomic import write_file_atomic
-
-        columns = {f"detections.{k}": v for k, v in self.detections.items()}
-        columns |= {f"objects.{k}": v for k, v in self.objects.items()}
-        meta = json.dumps({"key": list(self.key), "events": list(self.events)}, allow_nan=False)
-        return write_file_atomic(
-            path, lambda tmp: np.savez_compressed(tmp, meta=np.array(meta), **columns)
-        )
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> EpisodeDetails:
-        with np.load(path) as data:
-            meta = json.loads(str(data["meta"]))
-            return cls(
-                tuple(meta["key"]),
-                {k: data[f"detections.{k}"] for k in _DETECTION_COLUMNS},
-                {k: data[f"objects.{k}"] for k in _OBJECT_COLUMNS},
-                tuple(meta["events"]),
-            )
-
-    @staticmethod
-    def file_name(key: tuple) -> str:
-        """A stable file name for a run."""
-        return hashlib.sha1(json.dumps(list(key)).encode()).hexdigest()[:16] + ".npz"
-
-
-def _columns(parts: list[dict], dtypes: dict) -> dict:
-    """The per-frame columns joined (typed even when no frame has a row: the oracle's)."""
-    return {
-        name: np.concatenate([np.zeros(0, dtype), *(p[name] for p in parts)]).astype(dtype)
-        for name, dtype in dtypes.items()
-    }
-
-
-def episode_events(safety: EpisodeSafety) -> tuple[dict, ...]:
-    """The events of one episode with the frame each is best seen at (:class:`EpisodeDetails`)."""
-    phantoms = [
-        {"kind": "phantom", "time_s": b.time_s, "frame": b.cause_frame, "cause": b.cause,
-         "sources": [b.source], "peak_decel_mps2": b.peak_decel_mps2,
-         "excess_mps2": b.excess_mps2}
-        for b in safety.phantom_brakes
-    ]  # fmt: skip
-    missed = [
-        {"kind": "missed", "time_s": m.time_s, "frame": m.frame, "dangerous": m.dangerous,
-         "min_ttc_s": m.min_ttc_s, "required_decel_mps2": m.required_decel_mps2}
-        for m in safety.missed_brakes
-    ]  # fmt: skip
-    collisions = [
-        {"kind": "collision", "time_s": f * FRAME_PERIOD_S, "frame": f}
-        for f in safety.collision_frames
-    ]
-    return tuple(phantoms + missed + collisions)
-
-
-def trace_frame(frame: Frame) -> TraceFrame:
-    """The safety trace's row of a planned frame: the plan, the oracle, the applied acceleration,
-    what set the command and what it really was, the true gaps ahead and behind."""
-    ego, oracle = frame.plan, frame.oracle
-    cause = ego.cause_id
-    actor = frame.obstacle_actors.get(cause, -1) if cause >= 0 else -1
-    speed = max(frame.state.ego.speed_mps, 0.0)
-    return TraceFrame(
-        time_s=frame.index * FRAME_PERIOD_S,
-        ego_speed_mps=speed,
-        ego_accel_mps2=frame.accel_mps2,
-        command_mps2=ego.accel_mps2,
-        oracle_command_mps2=oracle.accel_mps2,
-        oracle_accel_mps2=frame.oracle_accel_mps2,
-        emergency=ego.emergency,
-        oracle_emergency=oracle.emergency,
-        gap_m=oracle.gap_m,  # the true gap and TTC, not the perceived ones
-        ttc_s=oracle.ttc_s,
-        collision=frame.collision,
-        distance_m=speed * FRAME_PERIOD_S,
-        cause_id=cause,
-        cause_sources=frame.obstacle_sources.get(cause, ()) if cause >= 0 else (),
-        cause_actor=actor,
-        cause_in_oracle_path=actor in frame.oracle_path,
-        follower_ttc_s=frame.follower_ttc_s,
-        rear_collision=frame.rear_collision,
-    )
 
 
 def run_episode(
@@ -323,7 +89,7 @@ def simulate(
     identity = _identity(spec)
     try:
         pipeline = Pipeline(spec, closed_loop=True)
-        scores = _Scores(pipeline, rows=details)
+        scores = EpisodeScores(pipeline, rows=details)
         frames = []
         for frame in pipeline.frames():
             frames.append(trace_frame(frame))
@@ -347,8 +113,8 @@ def simulate(
             return record, None
         return record, EpisodeDetails(
             run_key(spec),
-            _columns([d for d, _ in scores.rows], _DETECTION_COLUMNS),
-            _columns([o for _, o in scores.rows], _OBJECT_COLUMNS),
+            joined_columns([d for d, _ in scores.rows], DETECTION_COLUMNS),
+            joined_columns([o for _, o in scores.rows], OBJECT_COLUMNS),
             episode_events(safety),
         )
     except Exception as exc:  # noqa: BLE001 - recorded, and the other episodes run on
@@ -378,45 +144,15 @@ def crashed(spec: EpisodeSpec, message: str) -> EpisodeRecord:
     return EpisodeRecord(**_identity(spec), error=message)
 
 
-_warm: set = set()
-
-
-def _kernels(spec: EpisodeSpec) -> tuple:
-    """What decides which compiled kernels an episode calls: rig, weather effects, detector."""
-    try:
-        effects = tuple(name for name, _ in parse_spec(spec.weather).effects())
-    except InputError:
-        effects = ()
-    return spec.rig, effects, spec.detector, spec.filter == ORACLE
-
-
-def warm_marker(spec: EpisodeSpec) -> Path:
-    """The file that says this machine's numba cache holds the kernels ``spec``'s kind calls.
-
-    Its name hashes the kind (:func:`_kernels`), numba's version and cache
-    directory, and the size and modification time of every module of the
-    packages with kernels: an edited kernel makes a new marker (numba
-    recompiles it then too).
-    """
-    import numba
-
-    sources = []
-    for package in _KERNEL_PACKAGES:
-        root = Path(importlib.util.find_spec(package).origin).parent
-        sources += [(str(p), p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*.py")]
-    key = [_kernels(spec), numba.__version__, os.environ.get("NUMBA_CACHE_DIR"), sorted(sources)]
-    return COMPILE_DIR / hashlib.sha1(repr(key).encode()).hexdigest()[:20]
-
-
 @dataclass(frozen=True)
 class EpisodeRunner:
     """An episode in a worker process, as :func:`run_unordered` calls it.
 
-    First, once per kind of episode (:func:`_kernels`) and process, the numba
-    warm-up of the module docstring (skipped without numba or when
-    :func:`warm_marker` exists); then the episode, returning its record, or
-    with ``details`` the pair (record, :class:`EpisodeDetails`). With
-    ``frames_dir``, the episode's frames are written there as well
+    First, once per kind of episode and process, the numba warm-up
+    (:func:`scenarios.warmup.warm_up`: a one-frame episode); then the
+    episode, returning its record, or with ``details`` the pair (record,
+    :class:`EpisodeDetails`). With ``frames_dir``, the episode's frames are
+    written there as well
     (:func:`simulate_with_frames`).
     """
 
@@ -426,17 +162,7 @@ class EpisodeRunner:
     """Called with every frame of an episode run in this process (:meth:`serial`)."""
 
     def __call__(self, spec: EpisodeSpec):
-        kind = _kernels(spec)
-        if kind not in _warm and importlib.util.find_spec("numba") is not None:
-            marker = warm_marker(spec)
-            if not marker.exists():
-                COMPILE_DIR.mkdir(exist_ok=True)
-                with open(COMPILE_LOCK, "a") as lock:
-                    fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
-                    if not marker.exists():  # not warmed by the worker that held the lock
-                        run_episode(replace(spec, duration_s=FRAME_PERIOD_S, warmup_s=0.0))
-                        marker.touch()
-            _warm.add(kind)
+        warm_up(spec, lambda: run_episode(replace(spec, duration_s=FRAME_PERIOD_S, warmup_s=0.0)))
         return self.serial(spec)
 
     def serial(self, spec: EpisodeSpec):
@@ -584,22 +310,6 @@ def run_episodes(
         if sink is not None:
             sink.close()
     return [r for r in out if r is not None]
-
-
-def run_key(run) -> tuple:
-    """What names one run (of an :class:`EpisodeSpec` or an :class:`EpisodeRecord`)."""
-    return run.scenario, run.weather, run.rig, run.filter, run.stack, run.seed
-
-
-def read_records(path: str | os.PathLike) -> list[EpisodeRecord]:
-    """The records of a ``records.jsonl``."""
-    return [EpisodeRecord.from_json(line) for line in Path(path).read_text().splitlines() if line]
-
-
-def records_without_wall(records: Iterable[EpisodeRecord]) -> list[dict]:
-    """Records as dicts without their wall-clock keys, sorted by identity (for comparisons)."""
-    rows = [{k: v for k, v in r.to_dict().items() if "wall" not in k} for r in records]
-    return sorted(rows, key=lambda r: json.dumps(r, sort_keys=True))
 
 
 def finished_records(out_dir: Path, what: str, parameters: dict) -> list[EpisodeRecord]:

@@ -52,9 +52,9 @@ import numpy as np
 from gymnasium import spaces
 
 from adathresh.types import InputError
-from scenarios.closed_loop import trace_frame
 from scenarios.pipeline import RIG_EGO_TYPE, EpisodeSpec, Frame, Pipeline
 from scenarios.safety import Trace, TraceFrame, episode_safety
+from scenarios.scoring import trace_frame
 from sim.control import FRAME_PERIOD_S, Plan, ego_limits, plan
 from sim.traffic import TrafficConfig
 

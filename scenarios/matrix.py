@@ -38,9 +38,9 @@ from scipy import stats
 from adathresh.atomic import write_json_atomic
 from adathresh.types import InputError
 from scenarios.catalog import Catalog, CatalogEntry, load_catalog
-from scenarios.closed_loop import run_episodes, run_key
+from scenarios.closed_loop import run_episodes
 from scenarios.pipeline import ORACLE
-from scenarios.records import EpisodeRecord
+from scenarios.records import EpisodeRecord, run_key
 
 #: Filters the matrix runs unless told otherwise.
 DEFAULT_FILTERS = ("paper", "single:0.5")

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 from adathresh.registry import checked_number
 from adathresh.types import InputError
@@ -262,3 +264,19 @@ AMOUNTS = (
     "fp_per_frame",
 )
 """The non-negative real metrics of a record."""
+
+
+def run_key(run) -> tuple:
+    """What names one run (of an :class:`EpisodeSpec` or an :class:`EpisodeRecord`)."""
+    return run.scenario, run.weather, run.rig, run.filter, run.stack, run.seed
+
+
+def read_records(path: str | os.PathLike) -> list[EpisodeRecord]:
+    """The records of a ``records.jsonl``."""
+    return [EpisodeRecord.from_json(line) for line in Path(path).read_text().splitlines() if line]
+
+
+def records_without_wall(records: Iterable[EpisodeRecord]) -> list[dict]:
+    """Records as dicts without their wall-clock keys, sorted by identity (for comparisons)."""
+    rows = [{k: v for k, v in r.to_dict().items() if "wall" not in k} for r in records]
+    return sorted(rows, key=lambda r: json.dumps(r, sort_keys=True))

@@ -5,7 +5,7 @@ the ``viz`` extra) is one self-contained page, its figures embedded as base64
 PNG: the summary table; phantom against missed brakes per weather with
 intervals and the Pareto front (:mod:`scenarios.sweep`); and, from the
 per-episode details a run writes when asked (``--details``,
-:class:`scenarios.closed_loop.EpisodeDetails`), the score against distance
+:class:`scenarios.scoring.EpisodeDetails`), the score against distance
 with bin statistics and the threshold curves (the paper's Figure 3), recall
 and precision per distance bin per filter, and bird's-eye views of the worst
 events, each re-simulated from its spec up to its frame (runs are
@@ -378,7 +378,7 @@ def event_figure(pipeline, frame, title: str):
     if det is not None:
         boxes(det.boxes.subset(frame.kept), BOX_COLORS["kept"], "-", "kept detection")
         boxes(det.boxes.subset(~frame.kept), BOX_COLORS["filtered"], "--", "filtered detection")
-        from scenarios.closed_loop import match_frame
+        from scenarios.scoring import match_frame
 
         match = match_frame(pipeline, frame)
         missed = np.array(
@@ -501,9 +501,10 @@ def build_report(directory, output, events: int = 4, progress=None) -> Path:
 
     from adathresh.atomic import write_file_atomic
     from adathresh.types import InputError
-    from scenarios.closed_loop import EpisodeDetails, read_records, run_key
     from scenarios.manifest import config_from_dict, read_manifest
     from scenarios.pipeline import EpisodeSpec
+    from scenarios.records import read_records, run_key
+    from scenarios.scoring import EpisodeDetails
     from scenarios.summary import aggregate, format_summary
     from scenarios.sweep import format_fronts, fronts
 

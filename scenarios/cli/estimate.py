@@ -106,8 +106,8 @@ def _from_records(args) -> int:
     from pathlib import Path
 
     from adathresh.types import InputError
-    from scenarios.closed_loop import read_records
     from scenarios.estimate import estimate_records, format_estimates
+    from scenarios.records import read_records
 
     path = Path(args.records)
     if not path.is_file():

@@ -11,15 +11,10 @@ import pytest
 
 from adathresh.types import InputError, MissingDependency
 from scenarios.backends import Backend, import_ray, run_unordered
-from scenarios.closed_loop import (
-    COMPILE_DIR,
-    COMPILE_LOCK,
-    records_without_wall,
-    run_episodes,
-    run_in_worker,
-    warm_marker,
-)
+from scenarios.closed_loop import run_episodes, run_in_worker
 from scenarios.pipeline import EpisodeSpec
+from scenarios.records import records_without_wall
+from scenarios.warmup import COMPILE_DIR, COMPILE_LOCK, warm_marker
 from sim.traffic import TrafficConfig
 
 CRASH, RAISE = 3, 4

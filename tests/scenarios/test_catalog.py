@@ -13,7 +13,7 @@ from scenarios.catalog import (
     load_catalog,
     parse_catalog,
 )
-from scenarios.closed_loop import read_records
+from scenarios.records import read_records
 from sim.control import ego_limits
 from sim.lidar import rig_preset
 from sim.traffic import VEHICLE_CLASSES

@@ -472,8 +472,8 @@ def test_matrix_rejects_a_bad_filter_or_scenario_before_any_output(tmp_path, cap
 
 
 def test_matrix_writes_a_run_directory_that_report_reads_and_resume_finishes(tmp_path, capsys):
-    from scenarios.closed_loop import read_records, records_without_wall
     from scenarios.manifest import read_manifest
+    from scenarios.records import read_records, records_without_wall
 
     out = tmp_path / "m"
     argv = ["matrix", "--scenario", "cut-in-car", "--filter", "paper", "-q", "-o", out]
@@ -497,7 +497,7 @@ def test_matrix_writes_a_run_directory_that_report_reads_and_resume_finishes(tmp
 
 
 def test_run_resumes_an_interrupted_directory_with_no_episode_lost_or_repeated(tmp_path, capsys):
-    from scenarios.closed_loop import read_records, records_without_wall
+    from scenarios.records import read_records, records_without_wall
 
     out = tmp_path / "r"
     argv = ["run", "--scenario", "stopped-car", "--duration-s", "1", "--seeds", "0-1", "-q"]
@@ -519,7 +519,7 @@ def test_run_resumes_an_interrupted_directory_with_no_episode_lost_or_repeated(t
 
 
 def test_run_from_a_manifest_reruns_a_run_or_a_matrix_bit_for_bit(tmp_path, capsys):
-    from scenarios.closed_loop import read_records, records_without_wall
+    from scenarios.records import read_records, records_without_wall
 
     first, again = tmp_path / "first", tmp_path / "again"
     argv = ["run", "--scenario", "cut-in", "--duration-s", "1", "--filter", "single:0.5",

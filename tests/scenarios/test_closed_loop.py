@@ -7,9 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scenarios.closed_loop import read_records, records_without_wall, run_episode, run_episodes
+from scenarios.closed_loop import run_episode, run_episodes
 from scenarios.docs import README
 from scenarios.pipeline import EpisodeSpec, Pipeline
+from scenarios.records import read_records, records_without_wall
 from sim.streams import stream
 from sim.traffic import TrafficConfig
 from tests.scenarios.helpers import one_line_error, run

@@ -208,7 +208,7 @@ def test_the_defensive_proposal_is_a_density_whose_weights_are_bounded():
 
 
 def test_estimate_runs_a_scenario_and_its_records_alone_give_the_estimate(tmp_path, capsys):
-    from scenarios.closed_loop import read_records
+    from scenarios.records import read_records
     from tests.scenarios.helpers import run
 
     out = tmp_path / "estimate"

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from scenarios.catalog import load_catalog
-from scenarios.closed_loop import EpisodeDetails, read_records, run_key, simulate
+from scenarios.closed_loop import simulate
+from scenarios.records import read_records, run_key
 from scenarios.report import (
     markdown_to_html,
     rates_by_bin,
@@ -20,6 +21,7 @@ from scenarios.report import (
     table,
     worst_events,
 )
+from scenarios.scoring import EpisodeDetails
 from tests.scenarios.helpers import one_line_error, run
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",

@@ -7,8 +7,8 @@ import pytest
 
 from adathresh.types import InputError
 from scenarios.catalog import load_catalog, read_catalog_file
-from scenarios.closed_loop import read_records, records_without_wall, run_episode
-from scenarios.records import EpisodeRecord
+from scenarios.closed_loop import run_episode
+from scenarios.records import EpisodeRecord, read_records, records_without_wall
 from scenarios.search import SearchConfig, cem_sample, cem_update, score, search, worst_entries
 from scenarios.sweep import Dimension
 from tests.scenarios.helpers import one_line_error, run

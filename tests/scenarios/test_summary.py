@@ -140,8 +140,8 @@ def test_the_tables_show_the_floor_causes_grades_and_the_exposure_needed():
 
 
 def test_the_matrix_runs_each_oracle_episode_once_however_many_filters_share_it():
-    from scenarios.closed_loop import run_key
     from scenarios.matrix import case_results, cases, matrix_specs
+    from scenarios.records import run_key
 
     matrix = cases(filters=["paper", "single:0.5"])
     specs = matrix_specs(matrix)

@@ -15,8 +15,7 @@ from adathresh.params import resolve_params
 from adathresh.thresholds import PAPER, BinnedThreshold, QuadraticThreshold
 from adathresh.types import InputError
 from scenarios.catalog import load_catalog
-from scenarios.closed_loop import read_records, records_without_wall, run_key
-from scenarios.records import EpisodeRecord
+from scenarios.records import EpisodeRecord, read_records, records_without_wall, run_key
 from scenarios.sweep import (
     Dimension,
     condition_entry,
