@@ -17,7 +17,10 @@
   here, when asked for.
 
 The function and the items must be picklable (module-level functions,
-frozen dataclasses); results come back in the order runs finish.
+frozen dataclasses); results come back in the order runs finish. While
+runs are in flight in other processes and none finishes, ``on_wait`` is
+called every :data:`WAIT_S` seconds (a heartbeat for the progress line:
+two 20 s episodes on two workers would otherwise show nothing for 20 s).
 """
 
 from __future__ import annotations
@@ -37,6 +40,9 @@ from adathresh.types import InputError, MissingDependency
 log = logging.getLogger(__name__)
 
 BACKENDS = ("local", "ray")
+
+#: Seconds between two ``on_wait`` calls of :func:`run_unordered` while nothing finishes.
+WAIT_S = 1.0
 
 #: Environment of every worker process: one BLAS thread (an idle OpenBLAS
 #: worker busy-waits after small matrix products and takes a core).
@@ -84,6 +90,7 @@ def run_unordered(
     items: Sequence,
     backend: Backend,
     on_crash: Callable[[object, str], object],
+    on_wait: Callable[[], None] | None = None,
 ) -> Iterator[tuple[int, object]]:
     """``func(item)`` for every item, yielded as ``(index, result)`` when each finishes.
 
@@ -96,16 +103,20 @@ def run_unordered(
     on_crash : callable
         ``on_crash(item, message)`` makes the result of a run that raised or
         whose worker died; the other runs go on.
+    on_wait : callable, optional
+        Called every :data:`WAIT_S` seconds while runs in other processes
+        are in flight and none has finished (not for runs in this process).
     """
     if not items:
         return
+    wait_hook = on_wait or (lambda: None)
     if backend.name == "ray":
-        yield from _ray(func, items, backend, on_crash)
+        yield from _ray(func, items, backend, on_crash, wait_hook)
     elif backend.workers == 1 or len(items) == 1:
         for i, item in enumerate(items):
             yield i, _call(func, item, on_crash)
     else:
-        yield from _pool(func, items, backend.workers, on_crash)
+        yield from _pool(func, items, backend.workers, on_crash, wait_hook)
 
 
 def _call(func, item, on_crash):
@@ -124,7 +135,7 @@ def _new_pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_worker_init)
 
 
-def _pool(func, items, workers, on_crash):
+def _pool(func, items, workers, on_crash, on_wait):
     pending = deque(range(len(items)))
     while pending:
         suspects: list[int] = []
@@ -135,7 +146,9 @@ def _pool(func, items, workers, on_crash):
                 while pending and len(running) < workers:
                     i = pending.popleft()
                     running[pool.submit(func, items[i])] = i
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                done, _ = wait(running, timeout=WAIT_S, return_when=FIRST_COMPLETED)
+                if not done:
+                    on_wait()
                 for future in done:
                     i = running.pop(future)
                     try:
@@ -185,7 +198,7 @@ def _apply(func, item):
     return func(item)
 
 
-def _ray(func, items, backend: Backend, on_crash):
+def _ray(func, items, backend: Backend, on_crash, on_wait):
     ray = import_ray()
     started = not ray.is_initialized()
     if started:
@@ -203,7 +216,9 @@ def _ray(func, items, backend: Backend, on_crash):
                 while pending and len(running) < width:
                     i = pending.popleft()
                     running[remote.remote(func, items[i])] = i
-                done, _ = ray.wait(list(running), num_returns=1)
+                done, _ = ray.wait(list(running), num_returns=1, timeout=WAIT_S)
+                if not done:
+                    on_wait()
                 for ref in done:
                     i = running.pop(ref)
                     try:

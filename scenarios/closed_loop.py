@@ -250,10 +250,15 @@ class _FrameMeter:
             self.meter = progress.meter(sum(s.frames for s in specs), "frames")
         self.live = 0
         self.on_frame = self._frame if self.meter is not None and serial else None
+        self.on_wait = None if self.meter is None else self._still_running
 
     def _frame(self, frame: Frame) -> None:
         self.live += 1
         self.meter.advance(1)
+
+    def _still_running(self) -> None:
+        """The heartbeat while episodes run in other processes: a report when one is due."""
+        self.meter.advance(0)
 
     def wrap(self, results):
         if self.meter is None:
@@ -297,7 +302,7 @@ def run_episodes(
     out: list[EpisodeRecord | None] = [None] * len(specs)
     sink = open(records_path, "a") if records_path is not None else None  # noqa: SIM115
     try:
-        results = run_unordered(func, specs, backend, crashed)
+        results = run_unordered(func, specs, backend, crashed, meter.on_wait)
         for i, result in meter.wrap(results):
             record, details = result if isinstance(result, tuple) else (result, None)
             if details is not None:

@@ -124,9 +124,11 @@ class Meter:
         rate = done / elapsed_s if elapsed_s > 0 else math.nan
         parts = [f"{done}/{total} {self.unit} ({100 * done / total:.0f} %)" if total
                  else f"{done} {self.unit}"]  # fmt: skip
-        if math.isfinite(rate):
+        if done == 0:
+            parts.append(f"{duration_text(elapsed_s)} in")  # a heartbeat: nothing finished yet
+        elif math.isfinite(rate):
             parts.append(f"{rate:.3g} {self.unit}/s")
-            if total and done < total and rate > 0:
+            if total and done < total:
                 parts.append(f"about {duration_text((total - done) / rate)} left")
         return ", ".join(parts)
 

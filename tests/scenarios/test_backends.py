@@ -123,3 +123,18 @@ def test_workers_compile_one_at_a_time_under_the_lock():
     assert not _first_run_while_locked(spec, 8.0)  # enough to import and run it several times
     assert marker.exists()  # left by the worker that warmed up
     assert _first_run_while_locked(spec, 60.0)  # the marker says the cache is warm: no wait
+
+
+def test_on_wait_beats_while_runs_in_other_processes_have_not_finished(monkeypatch):
+    import scenarios.backends as backends
+
+    monkeypatch.setattr(backends, "WAIT_S", 0.1)
+    beats = []
+    results = list(run_unordered(time.sleep, [1.0, 1.0], Backend("local", 2), crashed,
+                                 on_wait=lambda: beats.append(1)))  # fmt: skip
+    assert sorted(i for i, _ in results) == [0, 1]
+    assert len(beats) >= 3  # at 0.1 s a beat, over the second both sleeps last
+    # in this process nothing beats: the run itself reports its frames
+    serial = []
+    list(run_unordered(time.sleep, [0.2], Backend("local", 1), crashed, on_wait=serial.append))
+    assert serial == []

@@ -113,3 +113,12 @@ def test_the_time_left_weighs_episodes_by_their_frames():
     assert out.getvalue().splitlines()[-1] == (
         "running: 10/40 frames (25 %), 10 frames/s, about 3 s left"
     )
+
+
+def test_a_heartbeat_before_anything_finishes_says_how_long_it_has_run():
+    # two long episodes on two workers: nothing is done for a while, the line still comes
+    clock = TickingClock(6.0)
+    out = io.StringIO()
+    meter = Progress("running", stream=out, interval_s=5.0, clock=clock).meter(400, "frames")
+    meter.advance(0)
+    assert out.getvalue().splitlines() == ["running: 0/400 frames (0 %), 6 s in"]
