@@ -2036,7 +2036,7 @@ def cabin_anchored_centres(
     m = len(centre)
     ch, sh = np.cos(heading), np.sin(heading)
     inset = np.where(tile, 0.0, cabin[:, 1])
-    # only a box with a cabin whose points leave room along its length can move
+    # only boxes of a class with a cabin (and not tiles) can move: their points alone
     mine = np.flatnonzero((inset > 0)[group])
     if len(mine) == 0:
         return centre
