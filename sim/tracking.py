@@ -36,12 +36,16 @@ compensation), and the world's x axis runs along the road (DESIGN.md, 3), so
    change moves at about 1 m/s, rarely over 2; a lateral "velocity" of
    9 m/s is a detector's box jumping, not a vehicle).
 5. **Start tracks with a velocity.** An unassigned detection starts a track
-   at its anchor, unless its footprint overlaps a track's or a
-   better-scored new one's by more than a metre (``births_outside_tracks``,
-   :data:`OVERLAP_MARGIN_M`): two vehicles cannot overlap, so it is a
+   at its anchor, unless its centre or its anchor lies within the
+   footprint of a track or of a better-scored new one
+   (``births_outside_tracks``): two vehicles cannot overlap, so it is a
    second box on an object already tracked (a detector's duplicate or
    fragment, which would otherwise be a second track jumping between the
-   boxes on either side of the object, at several m/s toward the ego).
+   boxes on either side of the object, at several m/s toward the ego). A
+   box that merely overlaps a track is born: a car that comes into view
+   beside the fog's boxes around the ego is a car (refused on any overlap
+   of more than a metre, it was never tracked and was hit, twice in 37 km
+   of fog 50 m).
    Its velocity is never unknown: it starts from the prior
    ``velocity_prior``: ``lane-flow`` takes the median along-lane speed of
    the confirmed tracks in the detection's lane, else the ego's speed (the
@@ -608,8 +612,10 @@ class Tracker:
         fresh = np.flatnonzero(owner < 0)
         if config.births_outside_tracks:
             standing = np.column_stack([anchors(mean[:, :, 0], box, -side), box])
+            facing = np.where(centres[:, 0] >= observer_x, 1, -1)
+            marks = np.stack([centres, anchors(centres, detected_box, facing)], axis=1)
             footprint = np.column_stack([centres, detected_box])
-            fresh = outside_footprints(fresh, footprint, detections.scores, standing)
+            fresh = outside_footprints(fresh, marks, footprint, detections.scores, standing)
         new_side = np.where(centres[fresh, 0] >= observer_x, 1, -1).astype(np.int8)
         new_mean, new_covariance = self._births(
             anchors(centres[fresh], detected_box[fresh], new_side),
@@ -680,62 +686,41 @@ class Tracker:
         return mean, covariance
 
 
-OVERLAP_MARGIN_M = 0.5
-"""Two footprints overlap (step 5) only by more than twice this, m: boxes of two vehicles
-a metre apart, each drawn with a few decimetres of error, never do."""
-
-
-def overlapping(a: np.ndarray, b: np.ndarray, margin_m: float = OVERLAP_MARGIN_M) -> np.ndarray:
-    """Whether footprints ``a`` and ``b``, each shrunk by ``margin_m`` on every side,
-    overlap, shape (n, k) (separating axes of two rectangles).
+def inside_footprint(xy: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Whether each point lies within each footprint, shape (n, k).
 
     Parameters
     ----------
-    a : ndarray, shape (n, 5)
-    b : ndarray, shape (k, 5)
+    xy : ndarray, shape (n, 2)
+    footprint : ndarray, shape (k, 5)
         Centre x, y, length, width (m) and yaw (rad) of each footprint.
-    margin_m : float
     """
-    half_a = np.maximum(a[:, 2:4] / 2 - margin_m, 0.0)[:, None, :]  # (n, 1, 2)
-    half_b = np.maximum(b[:, 2:4] / 2 - margin_m, 0.0)[None, :, :]  # (1, k, 2)
-    axes_a = np.stack([np.cos(a[:, 4]), np.sin(a[:, 4])], axis=-1)[:, None, :]  # (n, 1, 2)
-    axes_b = np.stack([np.cos(b[:, 4]), np.sin(b[:, 4])], axis=-1)[None, :, :]
-    d = b[None, :, :2] - a[:, None, :2]  # (n, k, 2)
-    separated = np.zeros(d.shape[:2], bool)
-    for axis in (axes_a, _normal(axes_a), axes_b, _normal(axes_b)):
-        reach_a = _projected_half_extent(axis, axes_a, half_a)
-        reach_b = _projected_half_extent(axis, axes_b, half_b)
-        separated |= np.abs((d * axis).sum(axis=-1)) > reach_a + reach_b
-    return ~separated
-
-
-def _normal(axis: np.ndarray) -> np.ndarray:
-    """The unit vectors ``axis`` turned by 90 degrees."""
-    return np.stack([-axis[..., 1], axis[..., 0]], axis=-1)
-
-
-def _projected_half_extent(axis, heading, half):
-    """Half the extent along ``axis`` of rectangles of ``heading`` and half sizes ``half``."""
-    along = np.abs((axis * heading).sum(axis=-1))
-    across = np.abs((axis * _normal(heading)).sum(axis=-1))
-    return along * half[..., 0] + across * half[..., 1]
+    d = xy[:, None, :] - footprint[None, :, :2]
+    c, s = np.cos(footprint[:, 4]), np.sin(footprint[:, 4])
+    along = d[..., 0] * c + d[..., 1] * s
+    across = -d[..., 0] * s + d[..., 1] * c
+    return (np.abs(along) <= footprint[:, 2] / 2) & (np.abs(across) <= footprint[:, 3] / 2)
 
 
 def outside_footprints(
     fresh: np.ndarray,
+    marks: np.ndarray,
     footprint: np.ndarray,
     scores: np.ndarray,
     standing: np.ndarray,
 ) -> np.ndarray:
-    """The candidate births whose footprint overlaps no track's and no better-scored
-    candidate's (:func:`overlapping`; module docstring, step 5), in their original order.
+    """The candidate births none of whose marks (centre, anchor) lies within a track's
+    footprint or a better-scored candidate's, nor any of whose marks within its own
+    (module docstring, step 5), in their original order.
 
     Parameters
     ----------
     fresh : ndarray of int, shape (f,)
         Rows of the frame's detections that no track took.
+    marks : ndarray, shape (D, 2, 2)
+        Each detection's centre and anchor.
     footprint : ndarray, shape (D, 5)
-        The detections' footprints (:func:`overlapping`).
+        The detections' footprints (:func:`inside_footprint`).
     scores : ndarray, shape (D,)
     standing : ndarray, shape (T, 5)
         The tracks' footprints.
@@ -744,10 +729,15 @@ def outside_footprints(
     -------
     ndarray of int
     """
-    free = fresh[~overlapping(footprint[fresh], standing).any(axis=1)]
+    if len(fresh) == 0:
+        return fresh
+    inside = inside_footprint(marks[fresh].reshape(-1, 2), standing)
+    free = fresh[~inside.reshape(len(fresh), -1).any(axis=1)]
     accepted: list[int] = []
     for i in free[np.argsort(-scores[free], kind="stable")]:
-        if not overlapping(footprint[[i]], footprint[accepted]).any():
+        mine = inside_footprint(marks[i], footprint[accepted]).any()
+        theirs = inside_footprint(marks[accepted].reshape(-1, 2), footprint[[i]]).any()
+        if not (mine or theirs):
             accepted.append(int(i))
     return np.sort(np.array(accepted, dtype=np.int64))
 

@@ -23,9 +23,9 @@ from sim.tracking import (
     TrackerConfig,
     TrackerState,
     associate,
+    inside_footprint,
     lane_flow,
     min_cost_assignment,
-    overlapping,
     predict,
     update,
 )
@@ -211,20 +211,12 @@ def test_a_second_box_on_a_tracked_car_starts_no_track():
     assert pair[-1].track_ids.tolist() == [0, 1]
 
 
-def test_overlapping_footprints_by_separating_axes():
-    # a 4 x 2 m footprint at (10, 5) yawed 90 deg (4 m along y), shrunk by 0.5 m a side
-    a = np.array([[10.0, 5.0, 4.0, 2.0, math.pi / 2]])
-    b = np.array(
-        [
-            [10.0, 6.7, 4.5, 1.8, 0.0],  # across its end, 1.2 m deep in
-            [10.0, 7.1, 4.5, 1.8, 0.0],  # 0.8 m deep: within the two margins
-            [12.9, 5.0, 4.5, 1.8, math.pi / 2],  # beside it, 2.9 m apart, 2 m widths
-            [11.4, 6.9, 4.5, 1.8, math.pi / 4],  # diagonal, its end deep inside
-        ]
-    )
-    assert overlapping(a, b).tolist() == [[True, False, False, True]]
-    assert overlapping(a, b, margin_m=0.0)[0, 1]
-    assert overlapping(a, np.zeros((0, 5))).shape == (1, 0)
+def test_inside_footprint_of_a_yawed_box():
+    # a 4 x 2 m footprint at (10, 5) yawed 90 deg: 4 m along y, 2 m along x
+    footprint = np.array([[10.0, 5.0, 4.0, 2.0, math.pi / 2]])
+    points = np.array([[10.0, 6.9], [10.9, 5.0], [11.1, 5.0], [10.0, 7.1]])
+    assert inside_footprint(points, footprint)[:, 0].tolist() == [True, True, False, False]
+    assert inside_footprint(points, np.zeros((0, 5))).shape == (4, 0)
 
 
 def test_confirmation_needs_n_hits_within_m_frames_of_birth():
