@@ -610,19 +610,15 @@ class Tracker:
 
         # 5. new tracks from the unassigned detections outside every track, with a velocity prior
         fresh = np.flatnonzero(owner < 0)
+        facing = np.where(centres[:, 0] >= observer_x, 1, -1).astype(np.int8)
+        detected_anchor = anchors(centres, detected_box, facing)
         if config.births_outside_tracks:
             standing = np.column_stack([anchors(mean[:, :, 0], box, -side), box])
-            facing = np.where(centres[:, 0] >= observer_x, 1, -1)
-            marks = np.stack([centres, anchors(centres, detected_box, facing)], axis=1)
+            marks = np.stack([centres, detected_anchor], axis=1)
             footprint = np.column_stack([centres, detected_box])
             fresh = outside_footprints(fresh, marks, footprint, detections.scores, standing)
-        new_side = np.where(centres[fresh, 0] >= observer_x, 1, -1).astype(np.int8)
-        new_mean, new_covariance = self._births(
-            anchors(centres[fresh], detected_box[fresh], new_side),
-            state,
-            mean,
-            ego_speed_mps,
-        )
+        new_side = facing[fresh]
+        new_mean, new_covariance = self._births(detected_anchor[fresh], state, mean, ego_speed_mps)
 
         # 6. confirmation, misses and deletion
         m = config.confirm_window
