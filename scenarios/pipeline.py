@@ -40,6 +40,7 @@ from adathresh.filter import keep_mask
 from adathresh.params import resolve_params
 from adathresh.registry import param, validate_fields
 from adathresh.types import Boxes3D, InputError
+from sim import odd
 from sim.control import (
     FRAME_PERIOD_S,
     ActuatorState,
@@ -372,14 +373,33 @@ def make_tracker(spec: EpisodeSpec, road: RoadGeometry) -> Tracker:
     return Tracker(config, tuple(road.lane_center_y_m), road.lane_width_m)
 
 
-def make_planner(spec: EpisodeSpec, rig: Rig) -> PlannerConfig:
-    """The ego's planner: the rig vehicle's limits and footprint, the stack's settings, the
-    traffic's ego speed as the desired speed (1 to 40 m/s)."""
+def make_planner(spec: EpisodeSpec, rig: Rig, desired_speed_mps: float) -> PlannerConfig:
+    """The ego's planner: the rig vehicle's limits and footprint, the stack's settings and
+    a desired speed (clipped to 1 to 40 m/s)."""
     return PlannerConfig.for_rig(
         rig,
         RIG_EGO_TYPE[spec.rig],
         spec.stack,
-        desired_speed_mps=min(40.0, max(spec.traffic.ego_speed_mps, 1.0)),
+        desired_speed_mps=min(40.0, max(desired_speed_mps, 1.0)),
+    )
+
+
+def domain_speeds(spec: EpisodeSpec, rig: Rig, weather: WeatherSpec) -> tuple[float, float]:
+    """The fastest the human drivers and the ego may go in the episode's air (:mod:`sim.odd`),
+    m/s, infinite where nothing binds.
+
+    The ego's reaction is its actuator's dead time plus the frames its stack takes
+    to confirm a track and to engage a brake stage, so the oracle row of a stack
+    drives the speeds of that stack.
+    """
+    planner = PlannerConfig.for_rig(rig, RIG_EGO_TYPE[spec.rig], spec.stack)
+    tracker = spec.tracker or stack_preset(spec.stack).tracker
+    frames = tracker.confirm_hits + planner.aeb_frames
+    reaction_s = planner.limits.delay_s + frames * FRAME_PERIOD_S
+    extinction = weather.atmospheric_extinction_per_m
+    return (
+        odd.human_speed_mps(extinction),
+        odd.ego_speed_mps(rig, planner.limits, reaction_s, planner.jam_gap_m, extinction),
     )
 
 
@@ -432,7 +452,9 @@ class Pipeline:
         self.warmup_frames = round(self.warmup_s / FRAME_PERIOD_S)
         self.reach_m = max(s.max_range_m for s in self.rig.sensors) + self.rig.vehicle_length_m
         # The ego in highway-env has the rig vehicle's body and limits.
-        self.traffic = HighwayTraffic(spec.traffic.for_rig(self.rig, self.reach_m), situation)
+        # Everyone drives within the air's domain speeds (sim.odd); in clear air nothing binds.
+        traffic = odd.traffic_within(spec.traffic, *domain_speeds(spec, self.rig, self.weather))
+        self.traffic = HighwayTraffic(traffic.for_rig(self.rig, self.reach_m), situation)
         self.traffic_seed = int(seed_sequence(spec.seed, "traffic").generate_state(1)[0])
         road = self.traffic.road_geometry
         self.static = build_static(road, spec.scene)
@@ -440,7 +462,7 @@ class Pipeline:
         self.sensor_origin_xy = self.rig.export_to_vehicle[:2, 3]
         self.detector = None if self.oracle_only else make_detector(spec, self.rig)
         self.tracker = make_tracker(spec, road)
-        self.planner = make_planner(spec, self.rig)
+        self.planner = make_planner(spec, self.rig, traffic.ego_speed_mps)
         self.vegetation = plant_vegetation(
             spec, self.weather, self.traffic, self.warmup_s, self.reach_m
         )

@@ -115,6 +115,12 @@ class WeatherSpec:
     def is_clear(self) -> bool:
         return all(p.is_identity() for _, p in self.effects())
 
+    @property
+    def atmospheric_extinction_per_m(self) -> float:
+        """Extinction of the air itself at 905 nm, 1/m: fog's, rain's and snow's, summed
+        (vegetation and road spray are local volumes, not the air the sensors look through)."""
+        return sum(p.extinction_per_m for p in (self.fog, self.rain, self.snow) if p is not None)
+
     def __str__(self) -> str:
         return self.text()
 

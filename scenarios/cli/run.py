@@ -85,7 +85,8 @@ def add_arguments(p) -> None:
         "--speed-mps",
         type=float,
         help="the ego's start and desired speed (default: the scenario's, or "
-        f"{TrafficConfig.ego_speed_mps:g})",
+        f"{TrafficConfig.ego_speed_mps:g}), held to what the weather allows "
+        "(`adathresh weather --check SPEC` prints it)",
     )
     p.add_argument(
         "--lanes",

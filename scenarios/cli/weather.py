@@ -11,7 +11,8 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--check",
         metavar="SPEC",
-        help="validate a spec, e.g. fog:visibility_m=50, and print it with every parameter",
+        help="validate a spec, e.g. fog:visibility_m=50, and print it with every parameter "
+        "and the speeds it allows each rig",
     )
 
 
@@ -23,7 +24,30 @@ def run(args) -> int:
         if not args.check.strip():
             raise InputError("--check: the spec is empty; 'clear' is the spec for no weather")
         print(f"{args.check}: valid, as {parse_spec(args.check).text(full=True)}")
+        print(domain_speeds_text(args.check))
         return 0
     print(describe_models())
     print("\npresets: " + ", ".join(PRESETS))
     return 0
+
+
+def _speed(speed_mps: float) -> str:
+    return "no limit" if speed_mps == float("inf") else f"{speed_mps:.1f} m/s"
+
+
+def domain_speeds_text(spec: str) -> str:
+    """The speeds a weather allows (:mod:`sim.odd`): the human drivers', then each rig's
+    under its production stack, with how far its sensors see a median-paint car."""
+    from scenarios.pipeline import RIG_EGO_TYPE, EpisodeSpec, domain_speeds
+    from sim.lidar import rig_preset
+    from sim.odd import sensing_range_m
+    from weather import parse_spec
+
+    weather = parse_spec(spec)
+    lines = []
+    for name in RIG_EGO_TYPE:
+        rig = rig_preset(name)
+        human, ego = domain_speeds(EpisodeSpec(rig=name, weather=spec), rig, weather)
+        seen = sensing_range_m(rig, weather.atmospheric_extinction_per_m)
+        lines.append(f"  {name}: {_speed(ego)} (sees a median-paint car to {seen:.0f} m)")
+    return "\n".join([f"speeds it allows: human drivers {_speed(human)}", *lines])

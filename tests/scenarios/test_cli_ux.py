@@ -225,12 +225,16 @@ def test_weather_check_echoes_every_parameter(capsys):
 
     code, out, _ = run(capsys, "weather", "--check", "vegetation:lad=2.0")
     assert code == 0
-    echoed = out.split("valid, as ", 1)[1].strip()
+    echoed = out.split("valid, as ", 1)[1].splitlines()[0].strip()
     assert echoed.startswith("vegetation:")
     names = [kv.split("=")[0] for kv in echoed.split(":", 1)[1].split(",")]
     assert names == [f.name for f in fields(VegetationParams)]
     code, out, _ = run(capsys, "weather", "--check", "clear")
-    assert out.strip() == "clear: valid, as clear"
+    assert out.splitlines()[0] == "clear: valid, as clear"
+    # then the speeds it allows (sim.odd): none binds a human in clear air, 50 m fog does
+    assert out.splitlines()[1] == "speeds it allows: human drivers no limit"
+    code, out, _ = run(capsys, "weather", "--check", "fog-50m")
+    assert "human drivers 11.8 m/s" in out and "  car_1x32: 11.5 m/s" in out
 
 
 # --------------------------------------------------------------- crashes and leftovers

@@ -10,11 +10,13 @@ import pytest
 from scenarios.catalog import load_catalog
 from scenarios.closed_loop import run_episode, run_episodes
 from scenarios.docs import README
-from scenarios.pipeline import EpisodeSpec, Pipeline
+from scenarios.pipeline import EpisodeSpec, Pipeline, domain_speeds
 from scenarios.records import read_records, records_without_wall
+from sim.lidar import rig_preset
 from sim.streams import stream
 from sim.traffic import TrafficConfig
 from tests.scenarios.helpers import one_line_error, run
+from weather.spec import parse_spec
 
 SHORT = TrafficConfig(duration_s=4.0, vehicles_count=15)
 
@@ -354,6 +356,22 @@ def test_the_warm_up_starts_the_clock_in_equilibrium_with_tracks():
                        traffic=TrafficConfig(vehicles_count=20, duration_s=0.1))  # fmt: skip
     assert len(next(Pipeline(spec).frames()).obstacles) > 0
     assert len(next(Pipeline(replace(spec, warmup_s=0.0)).frames()).obstacles) == 0
+
+
+def test_in_fog_everyone_drives_within_the_domain_speeds_the_oracle_as_the_stack():
+    spec = _spec(weather="fog-50m", filter="paper", seed=3)
+    human, ego = domain_speeds(spec, rig_preset(spec.rig), parse_spec(spec.weather))
+    assert human == pytest.approx(11.8, abs=0.05)
+    assert 10.0 < ego <= human  # the HDL-32E sees a median-paint car to 18 m
+    clear = domain_speeds(spec, rig_preset(spec.rig), parse_spec("clear"))
+    assert min(clear) > spec.traffic.ego_speed_mps  # clear air: nothing binds
+    for filter_ in ("paper", "oracle"):
+        frames = list(Pipeline(replace(spec, filter=filter_)).frames())
+        fastest = max(f.state.ego.speed_mps for f in frames)
+        assert ego - 1.0 < fastest <= ego + 0.05
+        others = [a.speed_mps for f in frames for a in f.state.actors]
+        assert len(others) > 100
+        assert max(others) <= human + 0.05
 
 
 def test_fog_phantom_brakes_are_attributed_to_fog_and_the_paper_filter_has_fewer():

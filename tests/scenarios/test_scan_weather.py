@@ -6,10 +6,12 @@ import pytest
 from scenarios.pipeline import Pipeline
 from scenarios.scan import ScanSpec
 from sim.lidar_data import Source
+from sim.traffic import TrafficConfig
 
 
-def _frames(weather, frames=2, seed=4, rig="car_1x32"):
-    scan = ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=weather)
+def _frames(weather, frames=2, seed=4, rig="car_1x32", traffic=None):
+    scan = ScanSpec(scenario="highway-traffic", rig=rig, frames=frames, seed=seed, weather=weather,
+                    traffic=traffic or TrafficConfig())  # fmt: skip
     sim = Pipeline(scan.episode(), closed_loop=False)
     return sim, list(sim.sweeps())
 
@@ -23,8 +25,13 @@ def _counts(frames):
 
 
 def test_fog_shows_in_the_per_source_counts():
-    _, clear = _frames("clear")
-    _, fog = _frames("fog:visibility_m=50")
+    # traffic already within 50 m fog's speeds (sim.odd: 11.8 m/s for the drivers, 11.5 for
+    # the car), so that the fog drives the same traffic as the clear air
+    slow = TrafficConfig(
+        speed_limit_mps=11.0, ego_speed_mps=11.0, other_speed_range_mps=(9.0, 11.0)
+    )
+    _, clear = _frames("clear", traffic=slow)
+    _, fog = _frames("fog:visibility_m=50", traffic=slow)
     c, f = _counts(clear), _counts(fog)
     assert "FOG" not in c and f["FOG"] > 3_000
     # hard targets are lost or converted, never created

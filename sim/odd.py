@@ -1,0 +1,171 @@
+"""The speed of the operational design domain: no driver goes faster than it can stop
+within what it sees.
+
+Two rules, both the assured clear distance ahead (stop within the distance
+you can see clear):
+
+- **Human drivers** (the traffic, and the ego, which keeps the same law)
+  need the stopping sight distance within the meteorological visibility:
+  ``v t + v^2 / (2 a) <= V`` with AASHTO's design values, a perception and
+  reaction time of 2.5 s and a deceleration of 3.4 m/s^2 ("A Policy on
+  Geometric Design of Highways and Streets", the Green Book, 7th ed. 2018,
+  section 3.3). In 50 m fog that is 11.8 m/s (42 km/h); Germany's StVO
+  section 3(1) says 50 km/h below 50 m of visibility.
+- **The ego's sensors** must see what it stops for: within the range at
+  which half the rays on a face-on car of the median paint return under the
+  air's extinction (:meth:`sim.lidar_data.SensorCalibration.range_at_margin`
+  at margin 1), less the sensor's setback from the front bumper and the
+  standstill gap, the ego stops at its maximum deceleration after its
+  actuator's dead time and the frames its stack takes to confirm a track and
+  engage the brake. In clear air neither rig is held below 25 m/s; in 50 m
+  fog the car's HDL-32E sees such a car to 20.5 m.
+
+Both are pure functions of the weather's extinction, the rig and its stack,
+so the production stack and its oracle row drive the same speeds on the
+same episode: a filter is judged inside the domain its stack may drive in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from adathresh.types import InputError
+from sim.scene import PAINT_COLOURS
+
+#: AASHTO's perception and reaction time for the stopping sight distance (Green Book 2018), s.
+HUMAN_REACTION_S = 2.5
+#: AASHTO's deceleration for the stopping sight distance (Green Book 2018), m/s^2.
+HUMAN_DECEL_MPS2 = 3.4
+#: Koschmieder's contrast threshold: visibility = ln(20) / extinction (5 % contrast).
+LN20 = math.log(20.0)
+
+
+def median_paint_reflectivity() -> float:
+    """The median of the traffic's paint reflectivity at 905 nm (:data:`sim.scene.PAINT_COLOURS`),
+    weighted by the colours' shares: 0.35, the coloured cars."""
+    shares = np.array([c[1] for c in PAINT_COLOURS])
+    values = np.array([c[2] for c in PAINT_COLOURS])
+    order = np.argsort(values)
+    cumulative = np.cumsum(shares[order]) / shares.sum()
+    return float(values[order][np.searchsorted(cumulative, 0.5)])
+
+
+def stopping_distance_m(speed_mps, reaction_s: float, decel_mps2: float):
+    """Distance to stop from ``speed_mps``: ``v t + v^2 / (2 a)``, metres."""
+    speed = np.asarray(speed_mps, dtype=float)
+    return speed * reaction_s + speed**2 / (2.0 * decel_mps2)
+
+
+def assured_speed_mps(distance_m, reaction_s: float, decel_mps2: float):
+    """The speed whose stopping distance is ``distance_m``, the inverse of
+    :func:`stopping_distance_m`: ``a (sqrt(t^2 + 2 d / a) - t)``, m/s (0 for d <= 0,
+    infinite for infinite d).
+
+    Parameters
+    ----------
+    distance_m : float or ndarray
+        The clear distance ahead, metres.
+    reaction_s : float
+        Time before the brake acts, s (>= 0).
+    decel_mps2 : float
+        Deceleration once it does, m/s^2 (> 0).
+    """
+    if not reaction_s >= 0 or not decel_mps2 > 0:
+        raise InputError(
+            f"assured_speed_mps: reaction_s must be >= 0 and decel_mps2 > 0, "
+            f"got {reaction_s!r} and {decel_mps2!r}"
+        )
+    distance = np.maximum(np.asarray(distance_m, dtype=float), 0.0)
+    with np.errstate(invalid="ignore"):
+        speed = decel_mps2 * (np.sqrt(reaction_s**2 + 2.0 * distance / decel_mps2) - reaction_s)
+    return np.where(np.isinf(distance), np.inf, speed)
+
+
+def visibility_m(extinction_per_m: float) -> float:
+    """Meteorological visibility of air with this extinction (Koschmieder, 5 % contrast), m;
+    infinite in clear air."""
+    return math.inf if extinction_per_m <= 0 else LN20 / extinction_per_m
+
+
+def human_speed_mps(extinction_per_m: float) -> float:
+    """The fastest a human driver may go in this air: the stopping sight distance within
+    the visibility (AASHTO's 2.5 s and 3.4 m/s^2), m/s; infinite in clear air."""
+    return float(
+        assured_speed_mps(visibility_m(extinction_per_m), HUMAN_REACTION_S, HUMAN_DECEL_MPS2)
+    )
+
+
+def sensing_range_m(rig, extinction_per_m: float, signal: float | None = None) -> float:
+    """How far ahead of the front bumper the rig sees a face-on car of the median paint, m.
+
+    Per sensor the range where the mean margin of that signal falls to 1 (half its
+    rays return), within the sensor's maximum range, less the sensor's setback
+    behind the bumper; the best sensor's.
+
+    Parameters
+    ----------
+    rig : sim.lidar.Rig
+    extinction_per_m : float
+        The air's extinction at the sensors' wavelength (fog, rain, snow), 1/m.
+    signal : float, optional
+        The target's reflectivity x backscatter (default :func:`median_paint_reflectivity`).
+    """
+    signal = median_paint_reflectivity() if signal is None else signal
+    reach = [
+        min(float(s.calibration.range_at_margin(signal, extinction_per_m)), s.max_range_m)
+        - (rig.front_bumper_x_m - pose[0, 3])
+        for s, pose in zip(rig.sensors, rig.poses, strict=True)
+    ]
+    return max(0.0, max(reach))
+
+
+def ego_speed_mps(
+    rig, limits, reaction_s: float, standstill_gap_m: float, extinction_per_m: float
+) -> float:
+    """The fastest the ego may go in this air: it stops, at its maximum deceleration after
+    ``reaction_s``, ``standstill_gap_m`` short of the edge of what its sensors see
+    (:func:`sensing_range_m`), and it keeps the human drivers' limit
+    (:func:`human_speed_mps`), m/s.
+
+    Parameters
+    ----------
+    rig : sim.lidar.Rig
+    limits : sim.control.EgoLimits
+    reaction_s : float
+        Dead time plus the frames the stack takes to confirm a track and brake, s.
+    standstill_gap_m : float
+        The planner's standstill gap, m.
+    extinction_per_m : float
+        The air's extinction, 1/m.
+    """
+    clear = sensing_range_m(rig, extinction_per_m) - standstill_gap_m
+    sensed = float(assured_speed_mps(clear, reaction_s, limits.max_decel_mps2))
+    return min(sensed, human_speed_mps(extinction_per_m))
+
+
+def traffic_within(config, human_mps: float, ego_mps: float):
+    """A traffic configuration that drives within the domain's speeds.
+
+    The other vehicles' speeds (and so their drivers' target speeds) are
+    scaled down together until the fastest is ``human_mps``, the lane speed
+    limit is at most ``human_mps``, and the ego starts at no more than
+    ``ego_mps``; unchanged where the limits do not bind.
+
+    Parameters
+    ----------
+    config : sim.traffic.TrafficConfig
+    human_mps, ego_mps : float
+        :func:`human_speed_mps` and :func:`ego_speed_mps`, m/s (may be infinite).
+    """
+    low, high = config.other_speed_range_mps
+    limit = min(config.speed_limit_mps, human_mps)
+    scale = min(1.0, human_mps / high) if high > 0 else 1.0
+    return replace(
+        config,
+        speed_limit_mps=limit,
+        other_speed_range_mps=(min(low * scale, limit), min(high * scale, limit)),
+        ego_speed_mps=min(config.ego_speed_mps, ego_mps),
+    )
