@@ -16,9 +16,10 @@ you can see clear):
   air's extinction (:meth:`sim.lidar_data.SensorCalibration.range_at_margin`
   at margin 1), less the sensor's setback from the front bumper and the
   standstill gap, the ego stops at its maximum deceleration after its
-  actuator's dead time and the frames its stack takes to confirm a track and
-  engage the brake. In clear air neither rig is held below 25 m/s; in 50 m
-  fog the car's HDL-32E sees such a car to 20.5 m.
+  actuator's dead time, the frames its stack takes to confirm a track and
+  engage the brake, and its brake's build-up. In clear air neither rig is
+  held below 25 m/s; in 50 m fog the car's HDL-32E sees such a car to 18 m
+  ahead of its bumper.
 
 Both are pure functions of the weather's extinction, the rig and its stack,
 so the production stack and its oracle row drive the same speeds on the
@@ -122,13 +123,25 @@ def sensing_range_m(rig, extinction_per_m: float, signal: float | None = None) -
     return max(0.0, max(reach))
 
 
+def brake_buildup_s(limits) -> float:
+    """The dead time a brake's build-up is worth: ``a / (2 j)`` for a ramp to the maximum
+    deceleration a at the brake system's jerk j, s.
+
+    A ramp lasting ``T = a / j`` then the full brake stops
+    ``a T^2 / 24 = a^3 / (24 j^2)`` short of a step to the full brake after
+    ``T / 2`` (0.05 m for the car, 0.04 m for the bus): counting the ramp as that
+    dead time is exact up to that margin, on the safe side.
+    """
+    return limits.max_decel_mps2 / (2.0 * limits.brake_jerk_mps3)
+
+
 def ego_speed_mps(
     rig, limits, reaction_s: float, standstill_gap_m: float, extinction_per_m: float
 ) -> float:
     """The fastest the ego may go in this air: it stops, at its maximum deceleration after
-    ``reaction_s``, ``standstill_gap_m`` short of the edge of what its sensors see
-    (:func:`sensing_range_m`), and it keeps the human drivers' limit
-    (:func:`human_speed_mps`), m/s.
+    ``reaction_s`` and its brake's build-up (:func:`brake_buildup_s`), ``standstill_gap_m``
+    short of the edge of what its sensors see (:func:`sensing_range_m`), and it keeps the
+    human drivers' limit (:func:`human_speed_mps`), m/s.
 
     Parameters
     ----------
@@ -142,7 +155,8 @@ def ego_speed_mps(
         The air's extinction, 1/m.
     """
     clear = sensing_range_m(rig, extinction_per_m) - standstill_gap_m
-    sensed = float(assured_speed_mps(clear, reaction_s, limits.max_decel_mps2))
+    delay = reaction_s + brake_buildup_s(limits)
+    sensed = float(assured_speed_mps(clear, delay, limits.max_decel_mps2))
     return min(sensed, human_speed_mps(extinction_per_m))
 
 

@@ -234,7 +234,7 @@ def test_weather_check_echoes_every_parameter(capsys):
     # then the speeds it allows (sim.odd): none binds a human in clear air, 50 m fog does
     assert out.splitlines()[1] == "speeds it allows: human drivers no limit"
     code, out, _ = run(capsys, "weather", "--check", "fog-50m")
-    assert "human drivers 11.8 m/s" in out and "  car_1x32: 11.5 m/s" in out
+    assert "human drivers 11.8 m/s" in out and "  car_1x32: 10.5 m/s" in out
 
 
 # --------------------------------------------------------------- crashes and leftovers

@@ -362,7 +362,7 @@ def test_in_fog_everyone_drives_within_the_domain_speeds_the_oracle_as_the_stack
     spec = _spec(weather="fog-50m", filter="paper", seed=3)
     human, ego = domain_speeds(spec, rig_preset(spec.rig), parse_spec(spec.weather))
     assert human == pytest.approx(11.8, abs=0.05)
-    assert 10.0 < ego <= human  # the HDL-32E sees a median-paint car to 18 m
+    assert 10.0 < ego <= human  # 10.5: the HDL-32E sees a median-paint car to 18 m
     clear = domain_speeds(spec, rig_preset(spec.rig), parse_spec("clear"))
     assert min(clear) > spec.traffic.ego_speed_mps  # clear air: nothing binds
     for filter_ in ("paper", "oracle"):

@@ -25,10 +25,10 @@ def _counts(frames):
 
 
 def test_fog_shows_in_the_per_source_counts():
-    # traffic already within 50 m fog's speeds (sim.odd: 11.8 m/s for the drivers, 11.5 for
+    # traffic already within 50 m fog's speeds (sim.odd: 11.8 m/s for the drivers, 10.5 for
     # the car), so that the fog drives the same traffic as the clear air
     slow = TrafficConfig(
-        speed_limit_mps=11.0, ego_speed_mps=11.0, other_speed_range_mps=(9.0, 11.0)
+        speed_limit_mps=11.0, ego_speed_mps=10.0, other_speed_range_mps=(9.0, 11.0)
     )
     _, clear = _frames("clear", traffic=slow)
     _, fog = _frames("fog:visibility_m=50", traffic=slow)

@@ -76,20 +76,38 @@ def test_clear_air_holds_no_rig_below_the_highway_speed_and_fog_holds_every_one(
     fog = extinction_per_m(50.0)
     ego = odd.ego_speed_mps(rig, limits, 0.7, 2.0, fog)
     assert ego <= odd.human_speed_mps(fog)
-    # the ego stops within what it sees, at its maximum deceleration
-    reach = odd.stopping_distance_m(ego, 0.7, limits.max_decel_mps2) + 2.0
+    # the ego stops within what it sees, at its maximum deceleration after the build-up
+    delay = 0.7 + odd.brake_buildup_s(limits)
+    reach = odd.stopping_distance_m(ego, delay, limits.max_decel_mps2) + 2.0
     assert reach <= odd.sensing_range_m(rig, fog) + 1e-9
 
 
 def test_the_ego_rule_binds_where_the_sensor_sees_less_than_a_human():
-    # 300 m of fog: a human needs 37.5 m/s's worth of sight; the HDL-32E sees a
-    # median-paint car to 43 m, so the car rig is held near 20 m/s
+    # 300 m of fog: a human may go 37.5 m/s; the HDL-32E sees a median-paint car
+    # to 43 m, so the car rig is held near 19 m/s
     rig, limits, fog = rig_preset("car_1x32"), EGO_LIMITS["car"], extinction_per_m(300.0)
     ego = odd.ego_speed_mps(rig, limits, 0.7, 2.0, fog)
     assert ego < odd.human_speed_mps(fog)
-    assert odd.stopping_distance_m(ego, 0.7, 8.0) + 2.0 == pytest.approx(
+    delay = 0.7 + 8.0 / (2 * 20.0)  # the car's brake builds up at 20 m/s^3 to 8 m/s^2
+    assert odd.stopping_distance_m(ego, delay, 8.0) + 2.0 == pytest.approx(
         odd.sensing_range_m(rig, fog)
     )
+
+
+@pytest.mark.parametrize(("decel", "jerk"), [(8.0, 20.0), (4.0, 8.0)])
+def test_the_build_up_is_worth_half_its_duration_of_dead_time_on_the_safe_side(decel, jerk):
+    # integrate a ramp to the full brake, then the full brake, from 10 m/s
+    dt, v, x, a = 1e-5, 10.0, 0.0, 0.0
+    while v > 0:
+        a = min(decel, a + jerk * dt)
+        v -= a * dt
+        x += max(v, 0.0) * dt
+    limits = replace(EGO_LIMITS["car"], max_decel_mps2=decel, brake_jerk_mps3=jerk,
+                     hard_brake_decel_mps2=min(6.0, decel), comfort_decel_mps2=min(4.05, decel),
+                     jerk_mps3=min(4.13, jerk))  # fmt: skip
+    step = odd.stopping_distance_m(10.0, odd.brake_buildup_s(limits), decel)
+    assert step - decel**3 / (24 * jerk**2) == pytest.approx(x, abs=1e-3)
+    assert step >= x
 
 
 def test_traffic_within_scales_every_driver_and_is_the_identity_in_clear_air():
