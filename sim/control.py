@@ -699,14 +699,21 @@ def time_to_collision(gap_m: np.ndarray, closing_mps: np.ndarray) -> np.ndarray:
 
 
 def in_path(
-    obstacles: Obstacles, config: PlannerConfig, ego_speed_mps: float = 0.0
+    obstacles: Obstacles,
+    config: PlannerConfig,
+    ego_speed_mps: float = 0.0,
+    braking_for: frozenset = frozenset(),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which obstacles are in the ego's path, now or within the horizon, with gaps and entry times.
 
     A rectangle meets the strip ``|y| <= corridor_half_width_m`` exactly when
     its projection on y does (both are convex), so the overlap test is exact
     for any yaw; with ``forward_only`` the footprint must lie wholly ahead of
-    the front bumper, else reach beyond it. An obstacle outside the corridor
+    the front bumper, else reach beyond it, except for the obstacles the
+    emergency braking was counting in the last frame (``braking_for``, ids),
+    which need only their centre ahead of the bumper: a lead the ego is
+    braking for does not leave the path when, at contact, its box's rear
+    reaches a little behind the bumper. An obstacle outside the corridor
     now is in the path if it will enter it within ``path_horizon_s``: its
     ``lateral_speed_mps`` toward the corridor closes the lateral distance
     between its footprint and the corridor at ``t_in``, and at ``t_in``,
@@ -746,7 +753,11 @@ def in_path(
         entry[coming] = outside[coming] / toward[coming]
     relative = np.nan_to_num(obstacles.speed_mps, nan=0.0) - ego_speed_mps
     moved = x + relative * np.where(np.isfinite(entry), entry, 0.0)  # where it is at t_in
-    reaches = moved - reach_x > front if config.forward_only else moved + reach_x > front
+    if config.forward_only:
+        held = np.isin(obstacles.ids, list(braking_for)) & (moved > front)
+        reaches = (moved - reach_x > front) | held
+    else:
+        reaches = moved + reach_x > front
     mask = (
         (entry <= config.path_horizon_s) & reaches & (moved - reach_x <= front + config.lookahead_m)
     )
@@ -891,7 +902,8 @@ def plan(
     v = checked_number("ego_speed_mps", ego_speed_mps, 0.0, 100.0)
     state = state or PlannerState()
     limits = config.limits
-    mask, gaps, entries = in_path(obstacles, config, v)
+    braking_for = frozenset(i for i, _, _ in state.below_counts)
+    mask, gaps, entries = in_path(obstacles, config, v, braking_for)
     free = limits.max_accel_mps2 * (1.0 - (v / config.desired_speed_mps) ** config.idm_delta)
     ids = obstacles.ids[mask]
     gap, speed = gaps[mask], np.nan_to_num(obstacles.speed_mps[mask], nan=0.0)

@@ -317,6 +317,24 @@ def test_obstacles_behind_the_bumper_or_beyond_the_lookahead_are_ignored():
     assert touching.ttc_s == 0.0 and touching.emergency
 
 
+def test_a_stopped_lead_the_ego_brakes_for_stays_in_the_path_at_contact():
+    # traced in 50 m fog (fog-50m-stopped-car-car, seed 6, paper): 0.2 m from the stopped
+    # car at 3.5 m/s, the track's rear reached behind the bumper, the forward-only path
+    # lost it and the command turned to +2.4 m/s^2 into the car
+    front, v = CAR_CONFIG.ego_front_m, 3.5
+    state = PlannerState()
+    for gap in (2.0, 1.0, 0.4):
+        p, state = plan(box(front + gap + 2.25, speed=0.0), v, CAR_CONFIG, state)
+    assert p.aeb_stage > 0 and state.below_counts
+    contact, _ = plan(box(front - 0.3 + 2.25, speed=0.0), v, CAR_CONFIG, state)
+    assert contact.accel_mps2 == -CAR.max_decel_mps2 and contact.gap_m == 0.0
+    # the same box without the braking before it is the ego's own clutter: not a lead
+    assert decide(box(front - 0.3 + 2.25, speed=0.0), v, CAR_CONFIG).accel_mps2 > 0
+    # and a box centred behind the bumper leaves the path even while braking for it
+    behind, _ = plan(box(front - 0.1, speed=0.0), v, CAR_CONFIG, state)
+    assert behind.gap_m == math.inf
+
+
 def test_cause_is_the_obstacle_that_sets_the_command():
     front = CAR_CONFIG.ego_front_m
     near_fast = (front + 12.0 + 2.25, 0.0, 24.0, 1)  # close but hardly closing
