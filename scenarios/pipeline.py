@@ -389,8 +389,9 @@ def domain_speeds(spec: EpisodeSpec, rig: Rig, weather: WeatherSpec) -> tuple[fl
     m/s, infinite where nothing binds.
 
     The ego's reaction is its actuator's dead time plus the frames its stack takes
-    to confirm a track and to engage a brake stage, so the oracle row of a stack
-    drives the speeds of that stack.
+    to confirm a track and to engage a brake stage (:func:`sim.odd.ego_speed_mps`
+    adds the brake's build-up), so the oracle row of a stack drives the speeds of
+    that stack.
     """
     planner = PlannerConfig.for_rig(rig, RIG_EGO_TYPE[spec.rig], spec.stack)
     tracker = spec.tracker or stack_preset(spec.stack).tracker
