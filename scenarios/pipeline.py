@@ -404,6 +404,25 @@ def domain_speeds(spec: EpisodeSpec, rig: Rig, weather: WeatherSpec) -> tuple[fl
     )
 
 
+def held_speeds(specs) -> list[str]:
+    """One line per weather, rig and stack whose speed (:func:`domain_speeds`) holds the ego
+    below the speed its episodes ask for, for a command to say so; empty where none does."""
+    lines = {}
+    for spec in specs:
+        asked = spec.traffic.ego_speed_mps
+        key = (spec.weather, spec.rig, spec.stack, spec.tracker, asked)
+        if key in lines:
+            continue
+        _, ego = domain_speeds(spec, rig_preset(spec.rig), parse_spec(spec.weather))
+        lines[key] = (
+            f"the ego's {asked:g} m/s is held to {ego:.1f} m/s in {spec.weather} on {spec.rig}, "
+            f"the speed the weather allows (adathresh weather --check {spec.weather})"
+            if asked > ego
+            else None
+        )
+    return [line for line in lines.values() if line]
+
+
 def plant_vegetation(
     spec: EpisodeSpec,
     weather: WeatherSpec,

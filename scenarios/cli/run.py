@@ -11,6 +11,7 @@ from scenarios.cli.common import (
     progress,
     resume_option,
     seeds,
+    warn,
 )
 
 NAME = "run"
@@ -167,9 +168,12 @@ def scenario_entry(args, catalog):
 
 def run(args) -> int:
     from scenarios.closed_loop import run_to_directory
+    from scenarios.pipeline import held_speeds
     from scenarios.summary import format_summary
 
     specs, reference = _from_manifest(args) if args.manifest else _episodes(args)
+    for line in held_speeds(specs):
+        warn(args, line)
     records, groups, comparisons = run_to_directory(
         specs,
         args.output,
@@ -224,7 +228,6 @@ def _episodes(args):
 def _from_manifest(args):
     """The episodes and reference filter a manifest records (``--from``)."""
     from adathresh.types import InputError
-    from scenarios.cli.common import warn
     from scenarios.closed_loop import episodes_from_manifest
     from scenarios.manifest import provenance_differences, read_manifest
 

@@ -237,6 +237,19 @@ def test_weather_check_echoes_every_parameter(capsys):
     assert "human drivers 11.8 m/s" in out and "  car_1x32: 10.5 m/s" in out
 
 
+def test_run_says_when_the_weather_holds_the_ego_below_the_speed_asked(tmp_path, capsys):
+    argv = ["run", "--scenario", "empty-road", "--duration-s", "0.5", "--seeds", "0", "-q"]
+    code, _, err = run(capsys, *argv, "--weather", "fog-50m", "-o", tmp_path / "fog")
+    assert code == 0
+    assert err.count("warning:") == 1  # one line for the filter and its oracle row
+    assert "the ego's 25 m/s is held to 10.5 m/s in fog-50m on car_1x32" in err
+    code, _, err = run(capsys, *argv, "--weather", "fog-50m", "--speed-mps", "9",
+                       "-o", tmp_path / "slow")  # fmt: skip
+    assert code == 0 and "held to" not in err
+    code, _, err = run(capsys, *argv, "-o", tmp_path / "clear")
+    assert code == 0 and "held to" not in err
+
+
 # --------------------------------------------------------------- crashes and leftovers
 def _commands_with_output(dataset, tmp_path, kitti_root):
     det = dataset / "det"
