@@ -367,10 +367,14 @@ def make_detector(spec: EpisodeSpec, rig: Rig):
     )
 
 
+def tracker_config(spec: EpisodeSpec) -> TrackerConfig:
+    """The episode's tracker configuration: the spec's own, else its stack's."""
+    return spec.tracker or stack_preset(spec.stack).tracker
+
+
 def make_tracker(spec: EpisodeSpec, road: RoadGeometry) -> Tracker:
-    """The episode's tracker (its stack's, or the spec's own configuration) on the road's lanes."""
-    config = spec.tracker or stack_preset(spec.stack).tracker
-    return Tracker(config, tuple(road.lane_center_y_m), road.lane_width_m)
+    """The episode's tracker (:func:`tracker_config`) on the road's lanes."""
+    return Tracker(tracker_config(spec), tuple(road.lane_center_y_m), road.lane_width_m)
 
 
 def make_planner(spec: EpisodeSpec, rig: Rig, desired_speed_mps: float) -> PlannerConfig:
@@ -394,8 +398,7 @@ def domain_speeds(spec: EpisodeSpec, rig: Rig, weather: WeatherSpec) -> tuple[fl
     that stack.
     """
     planner = PlannerConfig.for_rig(rig, RIG_EGO_TYPE[spec.rig], spec.stack)
-    tracker = spec.tracker or stack_preset(spec.stack).tracker
-    frames = tracker.confirm_hits + planner.aeb_frames
+    frames = tracker_config(spec).confirm_hits + planner.aeb_frames
     reaction_s = planner.limits.delay_s + frames * FRAME_PERIOD_S
     extinction = weather.atmospheric_extinction_per_m
     return (
