@@ -36,7 +36,20 @@ compensation), and the world's x axis runs along the road (DESIGN.md, 3), so
    the kept boxes on real vehicles and 5.5 % of those on clutter were
    yawed more than 15 deg, some drawn across the lane, and their
    footprints' corners reached the ego's corridor.
-3. **Associate.** The cost of a (track, detection) pair is the squared
+3. **One box per object, then associate.** Taken in order of score, a box
+   whose centre or anchor lies within a better-scored box of the frame, or
+   within whose footprint such a box's centre or anchor lies, is a second
+   box on an object already boxed (``one_box_per_object``, :func:`first_boxes`):
+   two vehicles cannot overlap that far, so it is a detector's duplicate or
+   fragment, and it neither updates a track nor starts one (the
+   suppression a detector's non-maximum suppression makes, at the depth no
+   two vehicles reach). Without it, a stopped car's track 67 m ahead, on its
+   third detection, took the duplicate 1.5 m beyond the car's box (scored
+   0.51 against the box's 0.70) because its speed was still half the
+   prior's: it read 5.7 +- 1.4 m/s, coasted away from the car at that speed
+   while a second track was born on it, and the ego reached full braking
+   at a 23 m gap (rain 25 mm/h, a dangerous missed brake, minimum TTC 0.5 s).
+   The cost of a (track, detection) pair is the squared
    Mahalanobis distance of the detection's anchor from the track's
    prediction, ``d^2 = sum over axes of nu^2 / S``. Pairs beyond the gate
    ``d^2 > gate_chi2`` (the chi-square quantile for two degrees of freedom)
@@ -64,15 +77,12 @@ compensation), and the world's x axis runs along the road (DESIGN.md, 3), so
    standstill otherwise read -2.3 m/s a second after it stopped, the
    filter's deceleration carried on, and the ego braked at 8 m/s^2 where
    the oracle braked at 4.8.
-5. **Start tracks with a velocity.** An unassigned detection starts a track
-   at its anchor, unless its centre or its anchor lies within the box a
-   track took this frame or a better-scored new one
-   (``births_outside_tracks``): two vehicles cannot overlap, so it is a
-   second box on an object already tracked (a detector's duplicate or
-   fragment, which would otherwise be a second track jumping between the
-   boxes on either side of the object, at several m/s toward the ego). A
-   box that merely overlaps a track is born, and so is one inside a
-   coasting track's predicted footprint, which is a guess: a car that
+5. **Start tracks with a velocity.** A first box (step 3) that no track
+   took starts a track at its anchor; a second box does not (it would be a
+   second track jumping between the boxes on either side of the object, at
+   several m/s toward the ego). A box that merely overlaps another is
+   born, and so is one inside a coasting track's predicted footprint,
+   which is a guess: a car that
    comes into view beside the fog's boxes around the ego is a car
    (refused on any overlap of more than a metre, it was never tracked and
    was hit, twice in 37 km of fog 50 m; refused inside coasting tracks,
@@ -198,9 +208,11 @@ class TrackerConfig:
     max_lateral_speed_mps: float = param(
         3.0, "m/s", "bound on a track's lateral speed", low=0.0, high=50.0, low_open=True
     )
-    births_outside_tracks: bool = param(
-        True, "", "no new track inside a box a track took in the same frame", boolean=True
-    )
+    one_box_per_object: bool = param(
+        True, "", "a box whose centre or near face lies within a better-scored one is a "
+        "second box on the same object: it neither updates a track nor starts one",
+        boolean=True,
+    )  # fmt: skip
     off_road_lateral_speed_mps: float = param(
         0.0, "m/s", "bound on the lateral speed of a track beyond the road's edges",
         low=0.0, high=50.0,
@@ -234,7 +246,7 @@ RAW_TRACKER = TrackerConfig(
     max_missed_frames=5,
     velocity_prior="stationary",
     prior_speed_sigma_mps=30.0,
-    births_outside_tracks=False,
+    one_box_per_object=False,
     off_road_lateral_speed_mps=3.0,
     max_yaw_to_road_rad=math.pi / 2,
 )
@@ -677,18 +689,30 @@ class Tracker:
         side = np.where(mean[:, 0, 0] + state.side * reach >= observer_x, 1, -1).astype(np.int8)
         mean[:, 0, 0] += (state.side - side) * reach
 
-        # 2-3. each detection's anchor on each track's face; gated Mahalanobis costs
+        # 2-3. one box per object; each box's anchor on each track's face; gated
+        # Mahalanobis costs
         detected_box = np.column_stack([detections.sizes[:, :2], detections.yaw])
         if self.lane_center_y_m:  # a straight road along world x
             detected_box[:, 2] = road_aligned(detected_box[:, 2], config.max_yaw_to_road_rad)
         centres = detections.centers[:, :2]
+        facing = np.where(centres[:, 0] >= observer_x, 1, -1).astype(np.int8)
+        detected_anchor = anchors(centres, detected_box, facing)
+        if config.one_box_per_object:
+            scores = np.zeros(len(detections)) if detections.scores is None else detections.scores
+            first = first_boxes(
+                np.stack([centres, detected_anchor], axis=1),
+                np.column_stack([centres, detected_box]),
+                scores,
+            )
+        else:
+            first = np.ones(len(detections), bool)
         detected_reach = along_reach(detected_box)
         z = np.repeat(centres[None], len(state), axis=0)  # (T, D, 2)
         z[..., 0] -= side[:, None] * detected_reach[None, :]
         innovation = z - mean[:, None, :, 0]
         s = covariance[:, None, :, 0, 0] + variance  # (T, 1, 2)
         cost = (innovation**2 / s).sum(axis=2)
-        allowed = cost <= config.gate_chi2
+        allowed = (cost <= config.gate_chi2) & first[None, :]
         owner = associate(cost, allowed, config.gate_chi2)
         matched, taken = owner[owner >= 0], np.flatnonzero(owner >= 0)
 
@@ -709,15 +733,10 @@ class Tracker:
         hit = np.zeros(len(state), bool)
         hit[matched] = True
 
-        # 5. new tracks from the unassigned detections outside every track, with a velocity prior
-        fresh = np.flatnonzero(owner < 0)
-        facing = np.where(centres[:, 0] >= observer_x, 1, -1).astype(np.int8)
-        detected_anchor = anchors(centres, detected_box, facing)
-        if config.births_outside_tracks:
-            marks = np.stack([centres, detected_anchor], axis=1)
-            footprint = np.column_stack([centres, detected_box])
-            scores = np.zeros(len(detections)) if detections.scores is None else detections.scores
-            fresh = outside_footprints(fresh, marks, footprint, scores, footprint[taken])
+        # 5. new tracks from the first boxes no track took, with a velocity prior
+        unassigned = np.ones(len(detections), bool)
+        unassigned[taken] = False
+        fresh = np.flatnonzero(unassigned & first)
         new_side = facing[fresh]
         new_mean, new_covariance = self._births(detected_anchor[fresh], state, mean, ego_speed_mps)
 
@@ -800,44 +819,35 @@ def inside_footprint(xy: np.ndarray, footprint: np.ndarray) -> np.ndarray:
     return (np.abs(along) <= footprint[:, 2] / 2) & (np.abs(across) <= footprint[:, 3] / 2)
 
 
-def outside_footprints(
-    fresh: np.ndarray,
-    marks: np.ndarray,
-    footprint: np.ndarray,
-    scores: np.ndarray,
-    standing: np.ndarray,
-) -> np.ndarray:
-    """The candidate births none of whose marks (centre, anchor) lies within a box a
-    track took or a better-scored candidate's, nor any of whose marks within its own
-    (module docstring, step 5), in their original order.
+def first_boxes(marks: np.ndarray, footprint: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """Which boxes are each the first on its object (module docstring, step 2): taken in
+    order of score, a box none of whose marks (centre, anchor) lies within a box already
+    taken, nor any of whose marks within its own.
+
+    Two vehicles cannot overlap that far, so a box that fails is a second box on an
+    object already boxed (a detector's duplicate or fragment), the suppression a
+    detector's non-maximum suppression makes, at the depth where no two vehicles reach.
 
     Parameters
     ----------
-    fresh : ndarray of int, shape (f,)
-        Rows of the frame's detections that no track took.
     marks : ndarray, shape (D, 2, 2)
-        Each detection's centre and anchor.
+        Each box's centre and anchor.
     footprint : ndarray, shape (D, 5)
-        The detections' footprints (:func:`inside_footprint`).
+        The boxes' footprints (:func:`inside_footprint`).
     scores : ndarray, shape (D,)
-    standing : ndarray, shape (t, 5)
-        The footprints of the boxes the tracks took this frame.
+        Ties keep the boxes' order.
 
     Returns
     -------
-    ndarray of int
+    ndarray of bool, shape (D,)
     """
-    if len(fresh) == 0:
-        return fresh
-    inside = inside_footprint(marks[fresh].reshape(-1, 2), standing)
-    free = fresh[~inside.reshape(len(fresh), -1).any(axis=1)]
-    accepted: list[int] = []
-    for i in free[np.argsort(-scores[free], kind="stable")]:
-        mine = inside_footprint(marks[i], footprint[accepted]).any()
-        theirs = inside_footprint(marks[accepted].reshape(-1, 2), footprint[[i]]).any()
-        if not (mine or theirs):
-            accepted.append(int(i))
-    return np.sort(np.array(accepted, dtype=np.int64))
+    first = np.zeros(len(scores), bool)
+    for i in np.argsort(-np.asarray(scores), kind="stable"):
+        taken = np.flatnonzero(first)
+        mine = inside_footprint(marks[i], footprint[taken]).any()
+        theirs = inside_footprint(marks[taken].reshape(-1, 2), footprint[[i]]).any()
+        first[i] = not (mine or theirs)
+    return first
 
 
 def reported(state: TrackerState, detection: np.ndarray) -> Tracks:

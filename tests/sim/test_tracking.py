@@ -23,6 +23,7 @@ from sim.tracking import (
     TrackerConfig,
     TrackerState,
     associate,
+    first_boxes,
     inside_footprint,
     lane_flow,
     min_cost_assignment,
@@ -34,8 +35,9 @@ DT = FRAME_PERIOD_S
 LANES = (0.0, 3.5, -3.5)  # lane centre lines, world y
 
 
-def boxes(rows):
-    """Detections from rows (x, y[, length[, width[, yaw]]]), car-sized by default."""
+def boxes(rows, scores=None):
+    """Detections from rows (x, y[, length[, width[, yaw]]]), car-sized by default, scored
+    ``scores`` (0.9 each by default)."""
     rows = [list(r) + [4.5, 1.8, 0.0][len(r) - 2 :] for r in rows]
     a = np.array(rows, dtype=float).reshape(-1, 5)
     n = len(a)
@@ -44,7 +46,7 @@ def boxes(rows):
         np.column_stack([a[:, 2:4], np.full(n, 1.5)]),
         a[:, 4],
         np.full(n, "Car"),
-        np.full(n, 0.9),
+        np.full(n, 0.9) if scores is None else np.asarray(scores, dtype=float),
     )
 
 
@@ -263,12 +265,48 @@ def test_a_second_box_on_a_tracked_car_starts_no_track():
     out = run(frames, ego_speed=10.0)
     assert all(t.track_ids.tolist() == [0] for t in out[2:])
     assert max(abs(t.velocity_mps[0, 0]) for t in out[6:]) < 0.5
-    doubled = run(frames, TrackerConfig(births_outside_tracks=False), ego_speed=10.0)
+    doubled = run(frames, TrackerConfig(one_box_per_object=False), ego_speed=10.0)
     second = [t.velocity_mps[t.track_ids != 0, 0] for t in doubled]
     assert max(np.abs(v).max() for v in second if len(v)) > 3.0  # the duplicates' track
     # two cars 1 m apart in a lane, seen together from the first frame: two tracks
     pair = run([[(40.0, 0.0), (45.5, 0.0)]] * 4, ego_speed=0.0)
     assert pair[-1].track_ids.tolist() == [0, 1]
+
+
+def test_a_second_box_on_a_stopped_car_does_not_update_its_track():
+    # The ego at 23.4 m/s; a stopped car 130 m ahead boxed (0.7) in frames 0 and 1, then
+    # in frame 4 with a duplicate 1.5 m beyond it (0.5): rain 25 mm/h, seed 0. The track's
+    # speed is still half the prior's (7.8 m/s), so its prediction lies nearer the
+    # duplicate. Taken, the duplicate reads 4.5 +- 1.4 m/s; the track coasts away from
+    # the car and a second track is born on it.
+    def speeds(config):
+        tracker, state, out = Tracker(config, LANES, 3.5), TrackerState(), []
+        for k in range(8):
+            rows, scores = {0: ([(132.25, 0.0)], [0.7]), 1: ([(132.25, 0.0)], [0.7]),
+                            4: ([(132.25, 0.0), (133.75, 0.0)], [0.7, 0.5]),
+                            6: ([(132.25, 0.0)], [0.7])}.get(k, ([], []))  # fmt: skip
+            state, _ = tracker.step(state, boxes(rows, scores), k * DT, (23.4 * k * DT, 0.0), 23.4)
+            out.append(state.mean[:, 0, 1].tolist())
+        return out
+
+    one = speeds(TrackerConfig())
+    assert one[3] == [pytest.approx(7.8, abs=0.1)]
+    assert all(len(v) == 1 and v[0] < 1.0 for v in one[4:])  # one track, stopped
+    both = speeds(TrackerConfig(one_box_per_object=False))
+    assert both[4][0] > 4.0 and len(both[-1]) == 2
+
+
+def test_first_boxes_in_order_of_score():
+    # a car's box (0.7), its duplicate 1.5 m ahead (0.5), a car 5 m behind it (0.4) and
+    # a box 1.2 m across overlapping the car's by a third of its width (0.8): a box that
+    # merely overlaps is a first box
+    rows = np.array([[50.0, 0.0], [51.5, 0.0], [45.0, 0.0], [50.0, 1.2]])
+    marks = np.stack([rows, rows - [2.25, 0.0]], axis=1)
+    footprint = np.column_stack([rows, np.tile([4.5, 1.8, 0.0], (4, 1))])
+    first = first_boxes(marks, footprint, np.array([0.7, 0.5, 0.4, 0.8]))
+    assert first.tolist() == [True, False, True, True]
+    assert first_boxes(marks[:2], footprint[:2], np.array([0.5, 0.7])).tolist() == [False, True]
+    assert first_boxes(marks[:0], footprint[:0], np.zeros(0)).shape == (0,)
 
 
 def test_a_car_inside_a_coasting_track_is_tracked_at_once():
