@@ -400,11 +400,11 @@ def domain_speeds(spec: EpisodeSpec, rig: Rig, weather: WeatherSpec) -> tuple[fl
     planner = PlannerConfig.for_rig(rig, RIG_EGO_TYPE[spec.rig], spec.stack)
     frames = tracker_config(spec).confirm_hits + planner.aeb_frames
     reaction_s = planner.limits.delay_s + frames * FRAME_PERIOD_S
-    extinction = weather.atmospheric_extinction_per_m
-    return (
-        odd.human_speed_mps(extinction),
-        odd.ego_speed_mps(rig, planner.limits, reaction_s, planner.jam_gap_m, extinction),
+    human = odd.human_speed_mps(weather.visibility_m)
+    sensed = odd.ego_speed_mps(
+        rig, planner.limits, reaction_s, planner.jam_gap_m, weather.atmospheric_extinction_per_m
     )
+    return human, min(human, sensed)
 
 
 def held_speeds(specs) -> list[str]:

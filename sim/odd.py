@@ -28,7 +28,6 @@ same episode: a filter is judged inside the domain its stack may drive in.
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -40,8 +39,6 @@ from sim.scene import PAINT_COLOURS
 HUMAN_REACTION_S = 2.5
 #: AASHTO's deceleration for the stopping sight distance (Green Book 2018), m/s^2.
 HUMAN_DECEL_MPS2 = 3.4
-#: Koschmieder's contrast threshold: visibility = ln(20) / extinction (5 % contrast).
-LN20 = math.log(20.0)
 
 
 def median_paint_reflectivity() -> float:
@@ -85,18 +82,11 @@ def assured_speed_mps(distance_m, reaction_s: float, decel_mps2: float):
     return np.where(np.isinf(distance), np.inf, speed)
 
 
-def visibility_m(extinction_per_m: float) -> float:
-    """Meteorological visibility of air with this extinction (Koschmieder, 5 % contrast), m;
-    infinite in clear air."""
-    return math.inf if extinction_per_m <= 0 else LN20 / extinction_per_m
-
-
-def human_speed_mps(extinction_per_m: float) -> float:
-    """The fastest a human driver may go in this air: the stopping sight distance within
-    the visibility (AASHTO's 2.5 s and 3.4 m/s^2), m/s; infinite in clear air."""
-    return float(
-        assured_speed_mps(visibility_m(extinction_per_m), HUMAN_REACTION_S, HUMAN_DECEL_MPS2)
-    )
+def human_speed_mps(visibility_m: float) -> float:
+    """The fastest a human driver may go in air of this meteorological visibility (m): the
+    stopping sight distance within it (AASHTO's 2.5 s and 3.4 m/s^2), m/s; infinite in
+    clear air."""
+    return float(assured_speed_mps(visibility_m, HUMAN_REACTION_S, HUMAN_DECEL_MPS2))
 
 
 def sensing_range_m(rig, extinction_per_m: float, signal: float | None = None) -> float:
@@ -138,10 +128,11 @@ def brake_buildup_s(limits) -> float:
 def ego_speed_mps(
     rig, limits, reaction_s: float, standstill_gap_m: float, extinction_per_m: float
 ) -> float:
-    """The fastest the ego may go in this air: it stops, at its maximum deceleration after
-    ``reaction_s`` and its brake's build-up (:func:`brake_buildup_s`), ``standstill_gap_m``
-    short of the edge of what its sensors see (:func:`sensing_range_m`), and it keeps the
-    human drivers' limit (:func:`human_speed_mps`), m/s.
+    """The fastest the ego's sensors let it go in this air: it stops, at its maximum
+    deceleration after ``reaction_s`` and its brake's build-up (:func:`brake_buildup_s`),
+    ``standstill_gap_m`` short of the edge of what its sensors see
+    (:func:`sensing_range_m`), m/s. The ego also keeps the human drivers' limit
+    (:func:`human_speed_mps`); :func:`scenarios.pipeline.domain_speeds` takes the lesser.
 
     Parameters
     ----------
@@ -156,8 +147,7 @@ def ego_speed_mps(
     """
     clear = sensing_range_m(rig, extinction_per_m) - standstill_gap_m
     delay = reaction_s + brake_buildup_s(limits)
-    sensed = float(assured_speed_mps(clear, delay, limits.max_decel_mps2))
-    return min(sensed, human_speed_mps(extinction_per_m))
+    return float(assured_speed_mps(clear, delay, limits.max_decel_mps2))
 
 
 def traffic_within(config, human_mps: float, ego_mps: float):

@@ -153,6 +153,12 @@ def extinction_per_m(visibility_m: float) -> float:
     return 0.0 if math.isinf(visibility_m) else LN20 / visibility_m
 
 
+def visibility_m(extinction_per_m: float) -> float:
+    """Meteorological visibility of air with this extinction, the inverse of
+    :func:`extinction_per_m` (Koschmieder, 5 % contrast), m; infinite in clear air."""
+    return math.inf if extinction_per_m <= 0 else LN20 / extinction_per_m
+
+
 @dataclass(frozen=True)
 class SoftTargetTable:
     """The soft-target integral and its peak range as functions of the hard range.

@@ -121,6 +121,12 @@ class WeatherSpec:
         (vegetation and road spray are local volumes, not the air the sensors look through)."""
         return sum(p.extinction_per_m for p in (self.fog, self.rain, self.snow) if p is not None)
 
+    @property
+    def visibility_m(self) -> float:
+        """Meteorological visibility of the air (:attr:`atmospheric_extinction_per_m`,
+        Koschmieder), m; infinite in clear air."""
+        return fog.visibility_m(self.atmospheric_extinction_per_m)
+
     def __str__(self) -> str:
         return self.text()
 

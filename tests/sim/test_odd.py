@@ -13,7 +13,7 @@ from sim import odd
 from sim.control import EGO_LIMITS
 from sim.lidar import rig_preset
 from sim.traffic import TrafficConfig
-from weather.fog import extinction_per_m
+from weather.fog import LN20, extinction_per_m, visibility_m
 from weather.spec import parse_spec
 
 
@@ -37,13 +37,17 @@ def test_the_human_rule_is_aasshtos_stopping_sight_distance():
         distance = odd.stopping_distance_m(kmh / 3.6, odd.HUMAN_REACTION_S, odd.HUMAN_DECEL_MPS2)
         assert distance == pytest.approx(aashto_m, rel=0.012)
     # 50 m of fog: 11.8 m/s (42 km/h), under the StVO's 50 km/h below 50 m of visibility
-    fog_50 = odd.human_speed_mps(extinction_per_m(50.0))
+    fog_50 = odd.human_speed_mps(50.0)
     assert fog_50 == pytest.approx(11.8, abs=0.05)
     assert fog_50 < 50 / 3.6
-    assert odd.human_speed_mps(0.0) == math.inf
-    assert odd.visibility_m(extinction_per_m(50.0)) == pytest.approx(50.0)
+    assert odd.human_speed_mps(math.inf) == math.inf
+    # the air's visibility: Koschmieder's both ways, fog's, rain's and snow's extinction summed
+    assert visibility_m(extinction_per_m(50.0)) == pytest.approx(50.0)
+    assert visibility_m(0.0) == math.inf and parse_spec("clear").visibility_m == math.inf
+    storm = parse_spec("fog:visibility_m=300+rain:rate_mm_h=25")
+    assert 1 / storm.visibility_m == pytest.approx(1 / 300 + storm.rain.extinction_per_m / LN20)
     visibilities = [15.0, 25.0, 50.0, 100.0, 300.0, 1000.0]
-    speeds = [odd.human_speed_mps(extinction_per_m(v)) for v in visibilities]
+    speeds = [odd.human_speed_mps(v) for v in visibilities]
     assert np.all(np.diff(speeds) > 0)
 
 
@@ -75,7 +79,6 @@ def test_clear_air_holds_no_rig_below_the_highway_speed_and_fog_holds_every_one(
     assert odd.ego_speed_mps(rig, limits, 0.7, 2.0, 0.0) > 25.0
     fog = extinction_per_m(50.0)
     ego = odd.ego_speed_mps(rig, limits, 0.7, 2.0, fog)
-    assert ego <= odd.human_speed_mps(fog)
     # the ego stops within what it sees, at its maximum deceleration after the build-up
     delay = 0.7 + odd.brake_buildup_s(limits)
     reach = odd.stopping_distance_m(ego, delay, limits.max_decel_mps2) + 2.0
@@ -87,7 +90,7 @@ def test_the_ego_rule_binds_where_the_sensor_sees_less_than_a_human():
     # to 43 m, so the car rig is held near 19 m/s
     rig, limits, fog = rig_preset("car_1x32"), EGO_LIMITS["car"], extinction_per_m(300.0)
     ego = odd.ego_speed_mps(rig, limits, 0.7, 2.0, fog)
-    assert ego < odd.human_speed_mps(fog)
+    assert ego < odd.human_speed_mps(300.0)
     delay = 0.7 + 8.0 / (2 * 20.0)  # the car's brake builds up at 20 m/s^3 to 8 m/s^2
     assert odd.stopping_distance_m(ego, delay, 8.0) + 2.0 == pytest.approx(
         odd.sensing_range_m(rig, fog)
