@@ -409,18 +409,21 @@ class Rig:
         VLP-32C, 3.3 m up with its lowest beam at -25 deg, loses a car's 1.5 m
         tall rear face within 3.9 m of the bumper).
         """
-        # the front-most sensors: the body hides the road ahead of it from those behind
-        foremost = max(pose[0, 3] for pose in self.poses)
         reach = []
-        for sensor, pose in zip(self.sensors, self.poses, strict=True):
-            if pose[0, 3] < foremost - 1.0:
-                continue
+        for sensor, pose in self.front_sensors():
             drop, lowest = pose[2, 3] - height_m, np.radians(np.min(sensor.elevation_deg))
             if drop <= 0 or lowest >= 0:
                 reach.append(pose[0, 3])
             else:
                 reach.append(pose[0, 3] + drop / np.tan(-lowest))
         return max(0.0, float(min(reach)) - self.front_bumper_x_m)
+
+    def front_sensors(self) -> list[tuple]:
+        """The (sensor, pose) pairs within a metre of the front-most one: the body hides the
+        road ahead of it from those behind."""
+        foremost = max(pose[0, 3] for pose in self.poses)
+        return [(s, p) for s, p in zip(self.sensors, self.poses, strict=True)
+                if p[0, 3] >= foremost - 1.0]  # fmt: skip
 
     @property
     def export_to_vehicle(self) -> np.ndarray:

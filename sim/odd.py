@@ -33,12 +33,18 @@ from dataclasses import replace
 import numpy as np
 
 from adathresh.types import InputError
+from sim.control import LEAD_REAR_HEIGHT_M
+from sim.detector import GroundConfig
 from sim.scene import PAINT_COLOURS
 
 #: AASHTO's perception and reaction time for the stopping sight distance (Green Book 2018), s.
 HUMAN_REACTION_S = 2.5
 #: AASHTO's deceleration for the stopping sight distance (Green Book 2018), m/s^2.
 HUMAN_DECEL_MPS2 = 3.4
+#: Rings of points a car's rear face needs before the detector scores it above 0.5. Traced
+#: (stopped-car-car, seed 12, a white car in clear air, HDL-32E): on one ring, 8-12 points
+#: at a 39-57 m gap, it scored 0.12-0.37; on two, 27-31 points at 34-37 m, 0.58-0.63.
+DETECTION_RINGS = 2
 
 
 def median_paint_reflectivity() -> float:
@@ -111,6 +117,57 @@ def sensing_range_m(rig, extinction_per_m: float, signal: float | None = None) -
         for s, pose in zip(rig.sensors, rig.poses, strict=True)
     ]
     return max(0.0, max(reach))
+
+
+def rings_on_face(rig, gap_m, low_m: float, high_m: float) -> np.ndarray:
+    """How many beams of the rig's front sensors cross a face from ``low_m`` to ``high_m``
+    above a flat road, ``gap_m`` ahead of the front bumper (the sensors are level, so a
+    beam's elevation is the same at every azimuth).
+
+    Parameters
+    ----------
+    rig : sim.lidar.Rig
+    gap_m : float or ndarray, shape (n,)
+        Distance of the face ahead of the front bumper, m.
+    low_m, high_m : float
+        The face's lower and upper edges above the road, m.
+
+    Returns
+    -------
+    ndarray of int, shape of ``gap_m``
+    """
+    gap = np.asarray(gap_m, dtype=float)
+    count = np.zeros(gap.shape, np.int64)
+    for sensor, pose in rig.front_sensors():
+        reach = gap + (rig.front_bumper_x_m - pose[0, 3])
+        low = np.degrees(np.arctan2(low_m - pose[2, 3], reach))[..., None]
+        high = np.degrees(np.arctan2(high_m - pose[2, 3], reach))[..., None]
+        elevation = sensor.elevation_deg
+        count += ((elevation >= low) & (elevation <= high)).sum(axis=-1)
+    return count
+
+
+def ring_range_m(rig, rings: int = DETECTION_RINGS, step_m: float = 0.1) -> float:
+    """How far ahead of the front bumper a car's rear face keeps at least ``rings`` beams
+    of the rig's front sensors on it (:func:`rings_on_face`), m: from where it first does
+    (beyond the blind zone at the bumper) to the first gap where it does not.
+
+    The face runs from the detector's ground cut (:class:`sim.detector.GroundConfig`:
+    lower points are ground) to a car's body height (1.5 m). A vertical resolution
+    limit, independent of the air: on the HDL-32E's 1.33 deg beams the second ring
+    leaves a car's rear face 34 m ahead of the bumper, while half of its rays would
+    return from a car of the median paint to 68 m (:func:`sensing_range_m`).
+    """
+    if int(rings) != rings or rings < 1:
+        raise InputError(f"ring_range_m: rings must be a positive integer, got {rings!r}")
+    far = max(s.max_range_m for s, _ in rig.front_sensors())
+    gaps = np.arange(0.0, far, step_m)
+    enough = rings_on_face(rig, gaps, GroundConfig().height_m, LEAD_REAR_HEIGHT_M) >= rings
+    if not enough.any():
+        return 0.0
+    first = int(np.argmax(enough))
+    lost = np.flatnonzero(~enough[first:])
+    return float(gaps[first + lost[0]] if len(lost) else far)
 
 
 def brake_buildup_s(limits) -> float:

@@ -37,10 +37,12 @@ def _speed(speed_mps: float) -> str:
 
 def domain_speeds_text(spec: str) -> str:
     """The speeds a weather allows (:mod:`sim.odd`): the human drivers', then each rig's
-    under its production stack, with how far its sensors see a median-paint car."""
+    under its production stack, with how far its sensors see a median-paint car and how
+    far a car's rear face keeps the rings of points the detector needs
+    (:func:`sim.odd.ring_range_m`, which the speeds do not yet count)."""
     from scenarios.pipeline import RIG_EGO_TYPE, EpisodeSpec, domain_speeds
     from sim.lidar import rig_preset
-    from sim.odd import sensing_range_m
+    from sim.odd import DETECTION_RINGS, ring_range_m, sensing_range_m
     from weather import parse_spec
 
     weather = parse_spec(spec)
@@ -49,5 +51,9 @@ def domain_speeds_text(spec: str) -> str:
         rig = rig_preset(name)
         human, ego = domain_speeds(EpisodeSpec(rig=name, weather=spec), rig, weather)
         seen = sensing_range_m(rig, weather.atmospheric_extinction_per_m)
-        lines.append(f"  {name}: {_speed(ego)} (sees a median-paint car to {seen:.0f} m)")
+        rings = ring_range_m(rig)
+        lines.append(
+            f"  {name}: {_speed(ego)} (sees a median-paint car to {seen:.0f} m; "
+            f"{DETECTION_RINGS} rings on a car's rear face to {rings:.0f} m, not counted)"
+        )
     return "\n".join([f"speeds it allows: human drivers {_speed(human)}", *lines])

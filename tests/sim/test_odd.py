@@ -11,6 +11,7 @@ from scipy.special import lambertw
 from adathresh.types import InputError
 from sim import odd
 from sim.control import EGO_LIMITS
+from sim.detector import GroundConfig
 from sim.lidar import rig_preset
 from sim.traffic import TrafficConfig
 from weather.fog import LN20, extinction_per_m, visibility_m
@@ -165,7 +166,7 @@ def test_the_readme_table_of_speeds_is_what_weather_check_prints():
                     ("car_1x32", "bus_6x32"))  # fmt: skip
 
         def cell(line):
-            speed, seen = re.match(r".*: ([\d.]+ m/s) .* to (\d+) m\)", line).groups()
+            speed, seen = re.match(r".*: ([\d.]+ m/s) .* to (\d+) m;", line).groups()
             return speed, seen
 
         (car_speed, car_seen), (bus_speed, bus_seen) = cell(car), cell(bus)
@@ -175,3 +176,29 @@ def test_the_readme_table_of_speeds_is_what_weather_check_prints():
         assert cells[0] == human, label
         assert cells[1].startswith(car_speed) and f"{car_seen} m)" in cells[1], label
         assert cells[2].startswith(bus_speed) and f"{bus_seen} m)" in cells[2], label
+
+
+def test_the_hdl32e_keeps_two_rings_on_a_car_to_35_m_and_the_vlp32c_rigs_to_their_range():
+    # the car's HDL-32E, 1.9 m up: its second beam below the horizon (-2.67 deg) leaves the
+    # rear face's lower edge (the ground cut, 0.15 m) at 1.75 / tan(2.67 deg) from the
+    # sensor, 37.6 m, 35.3 m ahead of the bumper; one ring lasts twice as far
+    rig = rig_preset("car_1x32")
+    ((sensor, pose),) = rig.front_sensors()
+    below = np.sort(sensor.elevation_deg[sensor.elevation_deg < 0])[::-1]
+    setback = rig.front_bumper_x_m - pose[0, 3]
+    ground_cut = GroundConfig().height_m
+    second = (pose[2, 3] - ground_cut) / math.tan(math.radians(-below[1])) - setback
+    assert odd.ring_range_m(rig) == pytest.approx(second, abs=0.1)
+    assert 34.0 < odd.ring_range_m(rig) < 36.0
+    assert odd.rings_on_face(rig, second - 0.2, ground_cut, 1.5) == 2
+    assert odd.rings_on_face(rig, second + 0.2, ground_cut, 1.5) == 1
+    assert odd.ring_range_m(rig, 1) > 2 * odd.ring_range_m(rig)
+    # the VLP-32C's beams crowd the horizon: two front sensors keep two rings to their range
+    for name in ("van_4x32", "bus_6x32"):
+        rig = rig_preset(name)
+        assert odd.ring_range_m(rig) == max(s.max_range_m for s, _ in rig.front_sensors())
+    # within the bus's blind zone (3.8 m) the front sensors' beams pass over the face
+    bus = rig_preset("bus_6x32")
+    assert odd.rings_on_face(bus, 1.0, ground_cut, 1.5) == 0
+    with pytest.raises(InputError):
+        odd.ring_range_m(rig, 0)
