@@ -43,7 +43,7 @@ HUMAN_REACTION_S = 2.5
 HUMAN_DECEL_MPS2 = 3.4
 #: Rings of points a car's rear face needs before the detector scores it above 0.5. Traced
 #: (stopped-car-car, seed 12, a white car in clear air, HDL-32E): on one ring, 8-12 points
-#: at a 39-57 m gap, it scored 0.12-0.37; on two, 27-31 points at 34-37 m, 0.58-0.63.
+#: at a 35-53 m gap, it scored 0.12-0.37; on two, 27-31 points at 31-33 m, 0.58-0.63.
 DETECTION_RINGS = 2
 
 
