@@ -820,9 +820,9 @@ def inside_footprint(xy: np.ndarray, footprint: np.ndarray) -> np.ndarray:
 
 
 def first_boxes(marks: np.ndarray, footprint: np.ndarray, scores: np.ndarray) -> np.ndarray:
-    """Which boxes are each the first on its object (module docstring, step 2): taken in
+    """Which boxes are each the first on its object (module docstring, step 3): taken in
     order of score, a box none of whose marks (centre, anchor) lies within a box already
-    taken, nor any of whose marks within its own.
+    taken, and within whose footprint no mark of a box already taken lies.
 
     Two vehicles cannot overlap that far, so a box that fails is a second box on an
     object already boxed (a detector's duplicate or fragment), the suppression a
