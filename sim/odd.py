@@ -21,6 +21,11 @@ you can see clear):
   held below 25 m/s; in 50 m fog the car's HDL-32E sees such a car to 18 m
   ahead of its bumper.
 
+Not yet counted: the sensor's vertical resolution. The detector scores a car
+above 0.5 only on two rings of points (:data:`DETECTION_RINGS`), which the car
+rig's HDL-32E keeps on a car's rear face only to 35 m ahead of its bumper
+(:func:`ring_range_m`); counting it would hold that rig to 17 m/s in clear air.
+
 Both are pure functions of the weather's extinction, the rig and its stack,
 so the production stack and its oracle row drive the same speeds on the
 same episode: a filter is judged inside the domain its stack may drive in.
@@ -155,7 +160,7 @@ def ring_range_m(rig, rings: int = DETECTION_RINGS, step_m: float = 0.1) -> floa
     The face runs from the detector's ground cut (:class:`sim.detector.GroundConfig`:
     lower points are ground) to a car's body height (1.5 m). A vertical resolution
     limit, independent of the air: on the HDL-32E's 1.33 deg beams the second ring
-    leaves a car's rear face 34 m ahead of the bumper, while half of its rays would
+    leaves a car's rear face 35 m ahead of the bumper, while half of its rays would
     return from a car of the median paint to 68 m (:func:`sensing_range_m`).
     """
     if int(rings) != rings or rings < 1:
