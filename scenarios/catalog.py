@@ -235,7 +235,7 @@ class CatalogEntry:
             "id": self.id[: -len(suffix)],
             "description": self.description,
             "situation": self.situation,
-            "params": dict(self.params),
+            "params": {k: _thawed(v) for k, v in self.params},
             "weather": self.weather,
             "rigs": [self.ego_type],
             "duration_s": self.duration_s,
@@ -243,11 +243,32 @@ class CatalogEntry:
             "smoke": self.smoke,
             "smoke_duration_s": self.smoke_duration_s,
             "smoke_seeds": list(self.smoke_seeds),
-            "traffic": dict(self.traffic),
+            "traffic": {k: _thawed(v) for k, v in self.traffic},
             "conditions": list(self.conditions),
         }
         body = [f"{key} = {_toml_value(v)}" for key, v in values.items() if v not in ({}, [])]
         return "\n".join(["[[scenario]]", *body]) + "\n"
+
+
+def _frozen(value):
+    """A value with its nested tables as sorted (key, value) pairs and its arrays as
+    tuples: hashable, and equal however a file wrote it."""
+    if isinstance(value, Mapping):
+        return tuple(sorted(((k, _frozen(v)) for k, v in value.items()), key=lambda kv: kv[0]))
+    if isinstance(value, list | tuple):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+def _thawed(value):
+    """:func:`_frozen`'s (key, value) pairs as a table again, for a file."""
+    if (
+        isinstance(value, tuple)
+        and value
+        and all(isinstance(v, tuple) and len(v) == 2 and isinstance(v[0], str) for v in value)
+    ):
+        return {k: _thawed(v) for k, v in value}
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _pairs(name: str, value) -> tuple:
@@ -263,7 +284,7 @@ def _pairs(name: str, value) -> tuple:
     for key, v in items:
         if not isinstance(key, str):
             raise InputError(f"{name}: keys must be names, got {key!r}")
-        out.append((key, dict(v) if isinstance(v, Mapping) else v))
+        out.append((key, _frozen(v)))
     return tuple(sorted(out, key=lambda kv: kv[0]))
 
 

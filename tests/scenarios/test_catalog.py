@@ -44,7 +44,7 @@ def test_the_catalogue_covers_the_situations_and_weathers_of_the_issue(catalog):
     assert _weathers(catalog, "snow", "rate_mm_h")
     rains = [(e, parse_spec(e.weather).rain) for e in catalog]
     spray = [e for e, rain in rains if rain is not None and math.isfinite(rain.spray_visibility_m)]
-    assert any(dict(e.traffic).get("vehicle_mix", {}).get("truck", 0) > 0 for e in spray)
+    assert any(dict(e.traffic_config().vehicle_mix).get("truck", 0) > 0 for e in spray)
     assert any(dict(e.params).get("vehicle_class") == "truck" for e in spray)
     veg = [e for e in catalog if parse_spec(e.weather).vegetation is not None]
     assert any(e.situation == "empty-road" and parse_spec(e.weather).fog is None for e in veg)
@@ -97,6 +97,18 @@ def test_entries_round_trip_through_their_toml(catalog):
     for e in catalog:
         (back,) = parse_catalog(e.to_toml(), "snippet")
         assert back == e
+        assert hash(back) == hash(e)  # the full matrix caches each scenario's oracle by entry
+
+
+def test_a_nested_table_is_frozen_however_it_is_written(catalog):
+    # a table of a table (the spray scenarios' vehicle mix) was kept as a dict: the entry
+    # was unhashable and `adathresh golden --full` failed at its oracle's cache
+    e = catalog.get("spray-trucks-highway-car")
+    assert dict(e.traffic)["vehicle_mix"] == (("car", 0.5), ("truck", 0.5))
+    table = "{ car = 0.5, truck = 0.5 }"
+    for written in ("{ truck = 0.5, car = 0.5 }", '[["car", 0.5], ["truck", 0.5]]'):
+        (back,) = parse_catalog(e.to_toml().replace(table, written), "snippet")
+        assert back == e and hash(back) == hash(e), written
 
 
 GOOD = """
