@@ -841,12 +841,17 @@ def first_boxes(marks: np.ndarray, footprint: np.ndarray, scores: np.ndarray) ->
     -------
     ndarray of bool, shape (D,)
     """
-    first = np.zeros(len(scores), bool)
+    d = len(scores)
+    # [i, j]: a mark of box i lies within box j, or one of j's within i
+    inside = inside_footprint(marks.reshape(-1, 2), footprint).reshape(d, 2, d).any(axis=1)
+    conflict = inside | inside.T
+    np.fill_diagonal(conflict, False)
+    first = np.ones(d, bool)
+    if not conflict.any():
+        return first
+    first[:] = False
     for i in np.argsort(-np.asarray(scores), kind="stable"):
-        taken = np.flatnonzero(first)
-        mine = inside_footprint(marks[i], footprint[taken]).any()
-        theirs = inside_footprint(marks[taken].reshape(-1, 2), footprint[[i]]).any()
-        first[i] = not (mine or theirs)
+        first[i] = not (conflict[i] & first).any()
     return first
 
 
