@@ -47,7 +47,8 @@ import numpy as np
 from sim.lidar_data import InputError, RangeImage, Source
 from weather import draws, particles
 from weather.context import Vehicles, WeatherContext
-from weather.fog import HAHNER_LIDAR_RATIO_SR, LN20
+from weather.fog import HAHNER_LIDAR_RATIO_SR
+from weather.fog import extinction_per_m as extinction_of_visibility
 from weather.params import ModelParams, param
 from weather.porous import Volumes, first_hits
 from weather.returns import Returns, on_image
@@ -181,7 +182,7 @@ def spray_volumes(vehicles: Vehicles, params: RainParams) -> tuple[Volumes, np.n
     )
     volumes = Volumes(center, half, vehicles.yaw_rad[moving], np.ones(len(center), dtype=bool))
     speed = np.minimum(vehicles.speed_mps[moving] / params.spray_reference_speed_mps, 1.0)
-    return volumes, LN20 / params.spray_visibility_m * speed
+    return volumes, extinction_of_visibility(params.spray_visibility_m) * speed
 
 
 def _spray(returns: Returns, image: RangeImage, params: RainParams, rng, context) -> Returns:
